@@ -165,3 +165,19 @@ def test_vessel_motion_rejects_bad_input(reference_rao):
     with pytest.raises(ValueError, match="boom_length_m"):
         CraneGeometry(boom_length_m=-1.0)
     assert math.isfinite(expected_net_heave_rms(reference_rao, SEA_STATES["rough"], 90.0))
+
+
+def test_shipped_kcs_table_against_the_study_panel_code(reference_rao):
+    from ahc_env.vessel import kcs_rao
+
+    ours = kcs_rao()
+    np.testing.assert_array_equal(ours.heading_deg, np.arange(0.0, 181.0, 15.0))
+    assert ours.omega_rad_s.size >= 50
+    assert ours.omega_rad_s[0] <= 0.03 + 1e-9 and ours.omega_rad_s[-1] >= 1.5 - 1e-9
+    w = np.linspace(0.1, 0.7, 61)
+    diff = np.abs(np.abs(ours.transfer(w, 135.0)["heave"]) - np.abs(reference_rao.transfer(w, 135.0)["heave"]))
+    assert diff.max() <= 0.1
+    tolerance = {"slight": 0.35, "moderate": 0.15, "rough": 0.15}
+    for name, rel in tolerance.items():
+        rms = expected_net_heave_rms(ours, SEA_STATES[name], 135.0)
+        assert rms == pytest.approx(REFERENCE_RMS[name], rel=rel)

@@ -194,20 +194,24 @@ def write_rao_csv(table: RaoTable, path: str | os.PathLike[str], header: str = "
             parts = [f"{w:.8f}", f"{h:g}"] + [f"{p:.10e}" for v in values for p in (v.real, v.imag)]
             buf.write(",".join(parts) + "\n")
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(buf.getvalue())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(buf.getvalue())
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def from_capytaine(rao: "object", source: str = "capytaine") -> RaoTable:
     """Convert a Capytaine RAO ``xarray.DataArray`` into a :class:`RaoTable`.
 
     ``rao`` is what ``capytaine.post_pro.rao(dataset, ...)`` returns: dims ``omega``,
-    ``wave_direction`` (rad) and ``radiating_dof`` with ``Heave``, ``Roll``, ``Pitch``
-    among the DOFs. Capytaine writes responses as ``Re(X exp(-i w t))`` and measures
-    ``wave_direction`` as the direction the waves travel to, 0 = towards the bow (+x); this
-    table's convention (module docstring) is ``exp(+i w t)`` and ``heading = 180 deg`` for
-    waves coming from the bow, so values are conjugated and ``heading = 180 - beta``
-    mod 360 ... see :data:`CAPYTAINE_HEADING` for the mapping used.
+    ``wave_direction`` (rad) and ``radiating_dof`` with ``Heave``, ``Roll``, ``Pitch`` among the
+    DOFs, about the body origin. Capytaine's ``wave_direction`` is the direction the waves
+    travel, from +x (bow) towards +y, which is this module's heading (180 deg: waves travelling
+    aft, head seas); its time factor is ``exp(-i w t)``, so values are conjugated.
     """
     dims = set(getattr(rao, "dims", ()))
     needed = {"omega", "wave_direction", "radiating_dof"}
@@ -218,22 +222,10 @@ def from_capytaine(rao: "object", source: str = "capytaine") -> RaoTable:
     if missing:
         raise ValueError(f"Capytaine RAO lacks radiating_dof {missing}; has {dofs}")
     omega = np.asarray(rao.coords["omega"].values, dtype=float)
-    beta = np.asarray(rao.coords["wave_direction"].values, dtype=float)
-    heading = CAPYTAINE_HEADING(beta)
+    heading = np.round(np.degrees(np.asarray(rao.coords["wave_direction"].values, dtype=float)), 9) % 360.0
     order = np.argsort(heading)
     values = {
         dof: np.conj(np.asarray(rao.sel(radiating_dof=cap).transpose("wave_direction", "omega").values))[order]
         for dof, cap in (("heave", "Heave"), ("roll", "Roll"), ("pitch", "Pitch"))
     }
-    sign = CAPYTAINE_SIGN
-    return RaoTable(omega, heading[order], values["heave"] * sign["heave"],
-                    values["roll"] * sign["roll"], values["pitch"] * sign["pitch"], source=source)
-
-
-def CAPYTAINE_HEADING(beta_rad: np.ndarray) -> np.ndarray:  # noqa: N802 - a fixed mapping
-    """Heading (deg, this module's convention) of Capytaine's ``wave_direction`` (rad)."""
-    return np.round(np.degrees(np.asarray(beta_rad, dtype=float)), 9) % 360.0
-
-
-#: Sign applied per DOF after conjugation when converting from Capytaine.
-CAPYTAINE_SIGN = {"heave": 1.0, "roll": 1.0, "pitch": 1.0}
+    return RaoTable(omega, heading[order], source=source, **values)

@@ -1,0 +1,147 @@
+"""The batched simulation behind AHC-v0: N winches, their episodes, one compiled step.
+
+:class:`AHCEnv` is this core with N = 1 and :class:`AHCVectorEnv` with N = num_envs, so a
+vector env and N single envs run the same arithmetic and give the same trajectories.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from ahc_env.envs.config import AHCConfig
+from ahc_env.envs.episode import Episode, draw_episode, plant_discretization
+from ahc_env.plant import step_inplace_nb
+
+#: Names of the observation components before the preview, in order.
+OBS_NAMES = (
+    "rope_measured", "swash_angle", "pressure", "rope_speed",
+    "net_heave", "net_heave_velocity", "net_heave_acceleration", "payload_estimate",
+)
+#: Pressure unit of the observation: the relief setting of the authors' model, Pa.
+PRESSURE_SCALE_PA = 4e7
+#: Bound of every observation component that is not bounded by physics (m, m/s, m/s^2 or scaled).
+SIGNAL_BOUND = 50.0
+
+
+def observation_bounds(config: AHCConfig) -> np.ndarray:
+    """Upper bounds of the observation (the lower bounds are their negatives)."""
+    rope = 2.0 * config.rope_travel_m
+    fixed = [rope, config.winch.swash_limit, 10.0, 10.0, SIGNAL_BOUND, SIGNAL_BOUND, SIGNAL_BOUND,
+             rope + SIGNAL_BOUND]
+    return np.array(fixed + [SIGNAL_BOUND] * config.preview_steps, dtype=np.float32)
+
+
+class AHCCore:
+    """State and episodes of ``n`` environments that share one :class:`AHCConfig`.
+
+    Arrays are grouped so the compiled step takes few arguments (each one costs dispatch time):
+    ``signals[i, k] = [z_winch, its velocity, its acceleration, encoder noise, preview...]`` at
+    control instant ``k``; ``per_env[i] = [heave scale, full-swash rope speed]``;
+    ``plant[i]`` the exact discretisation (``WinchDiscretization.coef``); ``out[i] = [reward, terminated, truncated]``.
+    """
+
+    def __init__(self, config: AHCConfig, n: int) -> None:
+        self.config = config
+        self.n = n
+        c = config
+        self.bounds = observation_bounds(config)
+        self.x = np.zeros((n, 4))
+        self.k = np.zeros(n, dtype=np.int64)
+        self.u = np.zeros(n)
+        self.signals = np.zeros((n, c.n_steps + 1, 4 + c.preview_steps))
+        self.disturbance = np.zeros((n, c.n_steps, c.n_sub))
+        self.per_env = np.ones((n, 2))
+        self.settings = np.array([c.command_scale, c.rope_travel_m, c.command_penalty, c.n_steps])
+        self.plant = np.repeat(plant_discretization(c.winch, c.sim_dt).coef[None], n, axis=0)
+        self.episodes: list[Episode | None] = [None] * n
+        self.obs = np.zeros((n, self.bounds.size), dtype=np.float32)
+        self.out = np.zeros((n, 3))
+        self._all = np.ones(n, dtype=bool)
+
+    @property
+    def reward(self) -> np.ndarray:
+        return self.out[:, 0]
+
+    @property
+    def terminated(self) -> np.ndarray:
+        return self.out[:, 1] > 0
+
+    @property
+    def truncated(self) -> np.ndarray:
+        return self.out[:, 2] > 0
+
+    def reset_one(self, i: int, seed: np.random.SeedSequence) -> None:
+        """Start env ``i`` at rest on a new episode drawn from ``seed``."""
+        ep = draw_episode(self.config, seed)
+        self.episodes[i] = ep
+        self.x[i] = 0.0
+        self.k[i] = 0
+        self.u[i] = 0.0
+        self.out[i] = 0.0
+        self.signals[i, :, :3] = ep.mru
+        self.signals[i, :, 3] = ep.noise[:: self.config.n_sub]
+        self.signals[i, :, 4:] = ep.preview
+        self.disturbance[i] = ep.disturbance
+        self.per_env[i] = (ep.heave_scale_m, ep.winch.max_rope_speed_m_s)
+        if ep.winch != self.config.winch:
+            self.plant[i] = plant_discretization(ep.winch, self.config.sim_dt).coef
+        _observe(i, self.x, self.k, self.signals, self.per_env, self.bounds, self.obs)
+
+    def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> None:
+        """Advance the ``active`` envs (all by default) by one control period.
+
+        ``actions`` are in [-1, 1] and finite (the env checks them). An env whose episode has
+        ended is left where it is until it is reset.
+        """
+        _step_all(self._all if active is None else active, self.x, self.k, self.u, actions,
+                  self.signals, self.disturbance, self.per_env, self.settings, self.bounds,
+                  self.plant, self.obs, self.out)
+
+    def info_arrays(self) -> dict[str, np.ndarray]:
+        """:meth:`info` of every env as arrays of shape ``(n,)``."""
+        z = self.signals[np.arange(self.n), self.k, 0]
+        rope = self.x[:, 3].copy()
+        return {"t": self.k * self.config.control_dt, "z_winch": z, "rope": rope, "payload": z + rope,
+                "u": self.u.copy(), "x_p": self.x[:, 0].copy(), "reference": -z}
+
+    def info(self, i: int) -> dict[str, float]:
+        """Plain-float diagnostics of env ``i`` at its current instant."""
+        k = int(self.k[i])
+        z = float(self.signals[i, k, 0])
+        rope = float(self.x[i, 3])
+        return {
+            "t": k * self.config.control_dt, "z_winch": z, "rope": rope, "payload": z + rope,
+            "u": float(self.u[i]), "x_p": float(self.x[i, 0]), "reference": -z,
+        }
+
+
+@numba.njit(cache=True)
+def _observe(i, x, k, signals, per_env, bounds, obs):
+    sig = signals[i, k[i]]
+    rope = x[i, 3] + sig[3]
+    values = (rope, x[i, 0], x[i, 1] / PRESSURE_SCALE_PA, x[i, 2] / per_env[i, 1],
+              sig[0], sig[1], sig[2], sig[0] + rope)
+    for j in range(8):
+        obs[i, j] = min(max(values[j], -bounds[j]), bounds[j])
+    for j in range(4, sig.shape[0]):
+        obs[i, 4 + j] = min(max(sig[j], -bounds[4 + j]), bounds[4 + j])
+
+
+@numba.njit(cache=True)
+def _step_all(active, x, k, u, actions, signals, disturbance, per_env, settings, bounds, plant, obs, out):
+    command_scale, rope_travel, command_penalty, n_steps = settings[0], settings[1], settings[2], settings[3]
+    for i in range(x.shape[0]):
+        if not active[i] or k[i] >= n_steps:
+            continue
+        a = actions[i]
+        u[i] = a * command_scale
+        kk = k[i]
+        for s in range(disturbance.shape[2]):
+            step_inplace_nb(x[i], u[i], disturbance[i, kk, s], plant[i])
+        k[i] = kk + 1
+        payload = (signals[i, kk + 1, 0] + x[i, 3]) / per_env[i, 0]
+        out[i, 0] = -payload * payload - command_penalty * a * a
+        out[i, 1] = 1.0 if abs(x[i, 3]) > rope_travel else 0.0
+        out[i, 2] = 1.0 if k[i] >= n_steps else 0.0
+        _observe(i, x, k, signals, per_env, bounds, obs)

@@ -1,0 +1,113 @@
+"""One episode's exogenous signals: net heave at the winch, disturbance and sensor noise.
+
+Each part draws from its own child of one ``SeedSequence`` (randomised conditions, waves,
+disturbance, noise), so turning the disturbance on does not change the sea an agent sees.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ahc_env.envs.config import RECORD_DT_S, AHCConfig
+from ahc_env.plant import WinchDiscretization, WinchParams, discretize
+from ahc_env.sea.record import SampledSignal
+from ahc_env.sea.spectra import SeaState
+from ahc_env.vessel import expected_net_heave_rms, kcs_rao, simulate_vessel_motion
+from ahc_env.vessel.rao import RaoTable
+
+
+@dataclass(frozen=True)
+class Episode:
+    """Conditions and signals of one episode, sampled where the env needs them.
+
+    Attributes
+    ----------
+    sea : SeaState
+    heading_deg : float
+    winch : WinchParams
+        Plant parameters (payload mass may be randomised).
+    net_heave : SampledSignal
+        ``z_winch`` over the record, m; the reference is its negative.
+    mru : ndarray, shape (n_steps + 1, 3)
+        ``z_winch`` and its first two derivatives at the control instants (m, m/s, m/s^2).
+    preview : ndarray, shape (n_steps + 1, preview_steps)
+        ``z_winch`` at ``t + j preview_dt``, ``j = 1..preview_steps``, m.
+    disturbance : ndarray, shape (n_steps, n_sub)
+        Acceleration on the rope (m/s^2), held over each plant step.
+    noise : ndarray, shape (n_steps * n_sub + 1,)
+        Encoder noise added to the rope length at every plant instant, m (the env samples it
+        at the control instants; a 1 kHz controller sees all of it).
+    heave_scale_m : float
+        Spectral rms of ``z_winch`` in these conditions; the reward's unit of payload motion.
+    """
+
+    sea: SeaState
+    heading_deg: float
+    winch: WinchParams
+    net_heave: SampledSignal
+    mru: np.ndarray
+    preview: np.ndarray
+    disturbance: np.ndarray
+    noise: np.ndarray
+    heave_scale_m: float
+
+
+@lru_cache(maxsize=64)
+def plant_discretization(params: WinchParams, dt_s: float) -> WinchDiscretization:
+    """Cached exact discretisation (domain randomisation revisits the same parameters)."""
+    return discretize(params, dt_s)
+
+
+def draw_episode(config: AHCConfig, seed: np.random.SeedSequence, rao: RaoTable | None = None) -> Episode:
+    """Draw one episode's conditions and signals from ``seed``."""
+    rao = rao or kcs_rao()
+    conditions_ss, waves_ss, disturbance_ss, noise_ss = seed.spawn(4)
+    sea, heading, winch = _conditions(config, np.random.default_rng(conditions_ss))
+
+    motion = simulate_vessel_motion(
+        sea, heading, config.record_s, np.random.default_rng(waves_ss), rao, RECORD_DT_S, config.crane,
+    )
+    z = motion.net_heave
+    t = np.arange(config.n_steps + 1) * config.control_dt
+    mru = np.stack([z.evaluate(t, order) for order in range(3)], axis=1)
+    lead = np.arange(1, config.preview_steps + 1) * config.preview_dt
+    preview = z.evaluate(t[:, None] + lead[None, :]) if config.preview_steps else np.zeros((t.size, 0))
+
+    n_plant = config.n_steps * config.n_sub
+    if config.disturbance is None:
+        disturbance = np.zeros((config.n_steps, config.n_sub))
+    else:
+        d = config.disturbance.sample(n_plant * config.sim_dt, config.sim_dt, np.random.default_rng(disturbance_ss))
+        disturbance = d[:n_plant].reshape(config.n_steps, config.n_sub)
+    if config.noise is None:
+        noise = np.zeros(n_plant + 1)
+    else:
+        noise = config.noise.sample(n_plant * config.sim_dt, config.sim_dt, np.random.default_rng(noise_ss))
+    scale = expected_net_heave_rms(rao, sea, heading, config.crane, n_points=4001)
+    return Episode(sea, heading, winch, z, mru, preview, disturbance, noise, max(scale, 1e-6))
+
+
+def _conditions(config: AHCConfig, rng: np.random.Generator) -> tuple[SeaState, float, WinchParams]:
+    sea, heading, winch = config.sea_state, config.heading_deg, config.winch
+    spec = config.randomize or {}
+    # Draw every key in a fixed order whether or not it is randomised, so adding one range
+    # does not shift the others' draws.
+    draws = {key: rng.uniform() for key in ("hs_m", "tp_s", "heading_deg", "payload_mass_kg")}
+
+    def pick(key: str, default: float) -> float:
+        if key not in spec:
+            return default
+        low, high = spec[key]
+        return low + (high - low) * draws[key]
+
+    hs, tp = pick("hs_m", sea.hs_m), pick("tp_s", sea.tp_s)
+    if (hs, tp) != (sea.hs_m, sea.tp_s):
+        sea = SeaState(hs, tp, sea.gamma, name="randomised")
+    heading = pick("heading_deg", heading) % 360.0
+    mass = pick("payload_mass_kg", winch.payload_mass_kg)
+    if mass != winch.payload_mass_kg:
+        winch = winch.with_overrides(payload_mass_kg=mass)
+    return sea, heading, winch
