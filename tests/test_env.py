@@ -191,12 +191,25 @@ def test_unsupported_render_mode_raises():
 def test_preview_option_adds_future_reference():
     env = AHCEnv(preview_steps=4, preview_dt=0.5, **SHORT)
     obs, _ = env.reset(seed=0)
-    assert obs.shape == (12,) and env.observation_names[-1] == "preview_4"
+    assert obs.shape == (13,) and env.observation_names[-1] == "preview_4"
     z = env.episode.net_heave
-    np.testing.assert_allclose(obs[8:], z.evaluate(np.array([0.5, 1.0, 1.5, 2.0])), atol=1e-6)
+    np.testing.assert_allclose(obs[9:], z.evaluate(np.array([0.5, 1.0, 1.5, 2.0])), atol=1e-6)
     for _ in range(10):  # 0.5 s later, the first preview sample is now the current heave
         obs, *_ = env.step(np.zeros(1, np.float32))
     assert obs[4] == pytest.approx(z.evaluate(0.5), abs=1e-6)
+
+
+def test_setpoint_step_moves_the_target():
+    env = AHCEnv(episode_s=4.0, record_s=100.0, setpoint_step=(1.0, 3.0, 1.0), command_penalty=0.0)
+    obs, info = env.reset(seed=0)
+    assert obs[8] == 0.0 and info["reference"] == -info["z_winch"]
+    for _ in range(20):
+        obs, reward, _, _, info = env.step(np.zeros(1, np.float32))
+    assert obs[8] == 1.0 and info["reference"] == pytest.approx(1.0 - info["z_winch"])
+    sigma = env.episode.heave_scale_m
+    assert reward == pytest.approx(-((info["payload"] - 1.0) / sigma) ** 2)
+    with pytest.raises(ValueError, match="setpoint_step"):
+        AHCEnv(setpoint_step=(5.0, 1.0, 1.0))
 
 
 def test_domain_randomisation_varies_conditions_per_reset():

@@ -60,14 +60,15 @@ class AHCEnv(gym.Env):
     | 5 | net_heave_velocity | m/s | MRU |
     | 6 | net_heave_acceleration | m/s^2 | MRU |
     | 7 | payload_estimate | m | ``net_heave + rope_measured`` |
-    | 8.. | preview | m | ``z_winch`` at ``t + j preview_dt``, ``j = 1..preview_steps`` (motion predictor; off by default) |
+    | 8 | setpoint | m | commanded payload offset (0 unless ``setpoint_step``) |
+    | 9.. | preview | m | ``z_winch`` at ``t + j preview_dt``, ``j = 1..preview_steps`` (motion predictor; off by default) |
 
     Bounds: +-2 ``rope_travel_m`` for the rope, +-1 swash, +-10 pressure and speed, +-50 for the
-    heave signals (+-(2 ``rope_travel_m`` + 50) for the payload estimate).
+    heave signals and the setpoint (+-(2 ``rope_travel_m`` + 50) for the payload estimate).
 
     ## Rewards
-    ``r = -(payload / sigma)^2 - command_penalty * action^2`` at the end of each step, where
-    ``payload = z_winch + zw`` and ``sigma`` is the spectral rms of ``z_winch`` in the episode's
+    ``r = -((payload - setpoint) / sigma)^2 - command_penalty * action^2`` at the end of each
+    step, where ``payload = z_winch + zw`` and ``sigma`` is the spectral rms of ``z_winch`` in the episode's
     sea state. The mean of the first term over an episode is ``-(rms payload / rms z_winch)^2``,
     i.e. ``-(1 - heave compensation)^2``: the reward ranks policies as the study's metric does.
 
@@ -98,13 +99,15 @@ class AHCEnv(gym.Env):
     - ``randomize``: per-reset uniform ranges, keys ``hs_m``, ``tp_s``, ``heading_deg``,
       ``payload_mass_kg``, e.g. ``{"hs_m": (1.5, 5.9), "tp_s": (6, 12)}``.
     - ``rope_travel_m``: drum travel before the fault termination (10 m).
+    - ``setpoint_step``: ``(t_on_s, t_off_s, height_m)``, a payload offset commanded over
+      ``[t_on, t_off)`` (the study's offset tracking, Fig. 13); ``None`` by default.
     - ``record_s``: length of the wave record drawn per reset (>= the episode; 1000 s default,
       which resolves the roll resonance as finely as a 1000 s study record).
     - ``render_mode``: ``None`` or ``"rgb_array"``.
 
     ## Info
     Plain floats: ``t`` (s), ``z_winch`` (m), ``rope`` (``zw``, m), ``payload`` (m), ``u``
-    (command applied), ``x_p`` (swash angle), ``reference`` (``-z_winch``, m).
+    (command applied), ``x_p`` (swash angle), ``reference`` (``-z_winch + setpoint``, m).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}

@@ -53,6 +53,7 @@ class AHCConfig:
     rope_travel_m: float = 10.0
     command_penalty: float = 1e-3
     record_s: float = 1000.0
+    setpoint_step: tuple[float, float, float] | None = None
 
     @classmethod
     def from_kwargs(
@@ -74,6 +75,7 @@ class AHCConfig:
         rope_travel_m: float = 10.0,
         command_penalty: float = 1e-3,
         record_s: float = 1000.0,
+        setpoint_step: tuple[float, float, float] | None = None,
     ) -> "AHCConfig":
         """Parse and validate the env's keyword arguments (ValueError names the argument)."""
         sea = sea_state_from(sea_state)
@@ -107,6 +109,14 @@ class AHCConfig:
         preview = require_positive("preview_dt", preview_dt, "s")
         if randomize is not None:
             randomize = _validate_randomize(randomize)
+        if setpoint_step is not None:
+            try:
+                t_on, t_off, height = (float(v) for v in setpoint_step)
+            except (TypeError, ValueError):
+                raise ValueError(f"setpoint_step must be (t_on_s, t_off_s, height_m), got {setpoint_step!r}") from None
+            if not (0 <= t_on < t_off and all(map(math.isfinite, (t_on, t_off, height)))):
+                raise ValueError(f"setpoint_step needs 0 <= t_on_s < t_off_s and a finite height, got {setpoint_step!r}")
+            setpoint_step = (t_on, t_off, height)
         record = max(require_positive("record_s", record_s, "s"), episode + preview * preview_steps + 1.0)
         record = math.ceil(record / RECORD_DT_S - 1e-9) * RECORD_DT_S
         return cls(
@@ -118,7 +128,7 @@ class AHCConfig:
             preview_steps=int(preview_steps), preview_dt=preview, randomize=randomize,
             rope_travel_m=require_positive("rope_travel_m", rope_travel_m, "m"),
             command_penalty=require_in_range("command_penalty", command_penalty, 0.0, 1e3),
-            record_s=record,
+            record_s=record, setpoint_step=setpoint_step,
         )
 
     @property
@@ -141,7 +151,9 @@ def _validate_randomize(randomize: Mapping[str, tuple[float, float]]) -> dict[st
             raise ValueError(f"randomize got unknown key {key!r}; allowed: {list(RANDOMIZE_KEYS)}")
         try:
             low, high = (require_finite(f"randomize[{key!r}]", b) for b in bounds)
-        except TypeError:
+        except (TypeError, ValueError) as exc:
+            if "finite" in str(exc):
+                raise
             raise ValueError(f"randomize[{key!r}] must be a (low, high) pair, got {bounds!r}") from None
         if low > high:
             raise ValueError(f"randomize[{key!r}] must have low <= high, got {bounds!r}")

@@ -1,7 +1,9 @@
 """The batched simulation behind AHC-v0: N winches, their episodes, one compiled step.
 
 :class:`AHCEnv` is this core with N = 1 and :class:`AHCVectorEnv` with N = num_envs, so a
-vector env and N single envs run the same arithmetic and give the same trajectories.
+vector env and N single envs run the same arithmetic and give the same trajectories. The
+leaderboard drives the same core to score learned policies, reading the plant at every plant
+step from :attr:`AHCCore.substeps`.
 """
 
 from __future__ import annotations
@@ -16,29 +18,33 @@ from ahc_env.plant import step_inplace_nb
 #: Names of the observation components before the preview, in order.
 OBS_NAMES = (
     "rope_measured", "swash_angle", "pressure", "rope_speed",
-    "net_heave", "net_heave_velocity", "net_heave_acceleration", "payload_estimate",
+    "net_heave", "net_heave_velocity", "net_heave_acceleration", "payload_estimate", "setpoint",
 )
 #: Pressure unit of the observation: the relief setting of the authors' model, Pa.
 PRESSURE_SCALE_PA = 4e7
 #: Bound of every observation component that is not bounded by physics (m, m/s, m/s^2 or scaled).
 SIGNAL_BOUND = 50.0
+# Layout of AHCCore.signals[i, k]: heave (value, velocity, acceleration), noise, setpoint, preview.
+_NOISE, _SETPOINT, _PREVIEW = 3, 4, 5
 
 
 def observation_bounds(config: AHCConfig) -> np.ndarray:
     """Upper bounds of the observation (the lower bounds are their negatives)."""
     rope = 2.0 * config.rope_travel_m
     fixed = [rope, config.winch.swash_limit, 10.0, 10.0, SIGNAL_BOUND, SIGNAL_BOUND, SIGNAL_BOUND,
-             rope + SIGNAL_BOUND]
+             rope + SIGNAL_BOUND, SIGNAL_BOUND]
     return np.array(fixed + [SIGNAL_BOUND] * config.preview_steps, dtype=np.float32)
 
 
 class AHCCore:
     """State and episodes of ``n`` environments that share one :class:`AHCConfig`.
 
-    Arrays are grouped so the compiled step takes few arguments (each one costs dispatch time):
-    ``signals[i, k] = [z_winch, its velocity, its acceleration, encoder noise, preview...]`` at
-    control instant ``k``; ``per_env[i] = [heave scale, full-swash rope speed]``;
-    ``plant[i]`` the exact discretisation (``WinchDiscretization.coef``); ``out[i] = [reward, terminated, truncated]``.
+    Arrays are grouped so the compiled step takes few arguments (each costs dispatch time):
+    ``signals[i, k] = [z_winch, velocity, acceleration, encoder noise, setpoint, preview...]``
+    at control instant ``k``; ``per_env[i] = [heave scale, full-swash rope speed]``;
+    ``plant[i]`` the exact discretisation (``WinchDiscretization.coef``);
+    ``out[i] = [reward, terminated, truncated]``; ``substeps[i, s] = [rope, swash, command]``
+    at the start of plant step ``s`` of the last control period.
     """
 
     def __init__(self, config: AHCConfig, n: int) -> None:
@@ -49,7 +55,7 @@ class AHCCore:
         self.x = np.zeros((n, 4))
         self.k = np.zeros(n, dtype=np.int64)
         self.u = np.zeros(n)
-        self.signals = np.zeros((n, c.n_steps + 1, 4 + c.preview_steps))
+        self.signals = np.zeros((n, c.n_steps + 1, _PREVIEW + c.preview_steps))
         self.disturbance = np.zeros((n, c.n_steps, c.n_sub))
         self.per_env = np.ones((n, 2))
         self.settings = np.array([c.command_scale, c.rope_travel_m, c.command_penalty, c.n_steps])
@@ -57,6 +63,7 @@ class AHCCore:
         self.episodes: list[Episode | None] = [None] * n
         self.obs = np.zeros((n, self.bounds.size), dtype=np.float32)
         self.out = np.zeros((n, 3))
+        self.substeps = np.zeros((n, c.n_sub, 3))
         self._all = np.ones(n, dtype=bool)
 
     @property
@@ -73,19 +80,22 @@ class AHCCore:
 
     def reset_one(self, i: int, seed: np.random.SeedSequence) -> None:
         """Start env ``i`` at rest on a new episode drawn from ``seed``."""
-        ep = draw_episode(self.config, seed)
+        self.load_episode(i, draw_episode(self.config, seed))
+
+    def load_episode(self, i: int, ep: Episode) -> None:
+        """Start env ``i`` at rest on ``ep`` (drawn with this core's configuration)."""
         self.episodes[i] = ep
         self.x[i] = 0.0
         self.k[i] = 0
         self.u[i] = 0.0
         self.out[i] = 0.0
         self.signals[i, :, :3] = ep.mru
-        self.signals[i, :, 3] = ep.noise[:: self.config.n_sub]
-        self.signals[i, :, 4:] = ep.preview
+        self.signals[i, :, _NOISE] = ep.noise[:: self.config.n_sub]
+        self.signals[i, :, _SETPOINT] = ep.setpoint[:: self.config.n_sub]
+        self.signals[i, :, _PREVIEW:] = ep.preview
         self.disturbance[i] = ep.disturbance
         self.per_env[i] = (ep.heave_scale_m, ep.winch.max_rope_speed_m_s)
-        if ep.winch != self.config.winch:
-            self.plant[i] = plant_discretization(ep.winch, self.config.sim_dt).coef
+        self.plant[i] = plant_discretization(ep.winch, self.config.sim_dt).coef
         _observe(i, self.x, self.k, self.signals, self.per_env, self.bounds, self.obs)
 
     def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> None:
@@ -96,7 +106,7 @@ class AHCCore:
         """
         _step_all(self._all if active is None else active, self.x, self.k, self.u, actions,
                   self.signals, self.disturbance, self.per_env, self.settings, self.bounds,
-                  self.plant, self.obs, self.out)
+                  self.plant, self.obs, self.out, self.substeps)
 
     def info_arrays(self) -> dict[str, np.ndarray]:
         """:meth:`info` of every env as arrays of shape ``(n,)``."""
@@ -112,24 +122,26 @@ class AHCCore:
         rope = float(self.x[i, 3])
         return {
             "t": k * self.config.control_dt, "z_winch": z, "rope": rope, "payload": z + rope,
-            "u": float(self.u[i]), "x_p": float(self.x[i, 0]), "reference": -z,
+            "u": float(self.u[i]), "x_p": float(self.x[i, 0]),
+            "reference": -z + float(self.signals[i, k, _SETPOINT]),
         }
 
 
 @numba.njit(cache=True)
 def _observe(i, x, k, signals, per_env, bounds, obs):
     sig = signals[i, k[i]]
-    rope = x[i, 3] + sig[3]
+    rope = x[i, 3] + sig[_NOISE]
     values = (rope, x[i, 0], x[i, 1] / PRESSURE_SCALE_PA, x[i, 2] / per_env[i, 1],
-              sig[0], sig[1], sig[2], sig[0] + rope)
-    for j in range(8):
+              sig[0], sig[1], sig[2], sig[0] + rope, sig[_SETPOINT])
+    for j in range(9):
         obs[i, j] = min(max(values[j], -bounds[j]), bounds[j])
-    for j in range(4, sig.shape[0]):
+    for j in range(_PREVIEW, sig.shape[0]):
         obs[i, 4 + j] = min(max(sig[j], -bounds[4 + j]), bounds[4 + j])
 
 
 @numba.njit(cache=True)
-def _step_all(active, x, k, u, actions, signals, disturbance, per_env, settings, bounds, plant, obs, out):
+def _step_all(active, x, k, u, actions, signals, disturbance, per_env, settings, bounds, plant,
+              obs, out, substeps):
     command_scale, rope_travel, command_penalty, n_steps = settings[0], settings[1], settings[2], settings[3]
     for i in range(x.shape[0]):
         if not active[i] or k[i] >= n_steps:
@@ -138,10 +150,13 @@ def _step_all(active, x, k, u, actions, signals, disturbance, per_env, settings,
         u[i] = a * command_scale
         kk = k[i]
         for s in range(disturbance.shape[2]):
+            substeps[i, s, 0] = x[i, 3]
+            substeps[i, s, 1] = x[i, 0]
+            substeps[i, s, 2] = u[i]
             step_inplace_nb(x[i], u[i], disturbance[i, kk, s], plant[i])
         k[i] = kk + 1
-        payload = (signals[i, kk + 1, 0] + x[i, 3]) / per_env[i, 0]
-        out[i, 0] = -payload * payload - command_penalty * a * a
+        error = (signals[i, kk + 1, 0] + x[i, 3] - signals[i, kk + 1, _SETPOINT]) / per_env[i, 0]
+        out[i, 0] = -error * error - command_penalty * a * a
         out[i, 1] = 1.0 if abs(x[i, 3]) > rope_travel else 0.0
         out[i, 2] = 1.0 if k[i] >= n_steps else 0.0
         _observe(i, x, k, signals, per_env, bounds, obs)

@@ -40,6 +40,9 @@ class Episode:
     noise : ndarray, shape (n_steps * n_sub + 1,)
         Encoder noise added to the rope length at every plant instant, m (the env samples it
         at the control instants; a 1 kHz controller sees all of it).
+    setpoint : ndarray, shape (n_steps * n_sub + 1,)
+        Commanded payload position at every plant instant (the offset-tracking step), m; the
+        reference for the rope is ``-z_winch + setpoint``.
     heave_scale_m : float
         Spectral rms of ``z_winch`` in these conditions; the reward's unit of payload motion.
     """
@@ -52,6 +55,7 @@ class Episode:
     preview: np.ndarray
     disturbance: np.ndarray
     noise: np.ndarray
+    setpoint: np.ndarray
     heave_scale_m: float
 
 
@@ -86,8 +90,13 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence, rao: RaoTable 
         noise = np.zeros(n_plant + 1)
     else:
         noise = config.noise.sample(n_plant * config.sim_dt, config.sim_dt, np.random.default_rng(noise_ss))
+    setpoint = np.zeros(n_plant + 1)
+    if config.setpoint_step is not None:
+        t_on, t_off, height = config.setpoint_step
+        t_plant = np.arange(n_plant + 1) * config.sim_dt
+        setpoint[(t_plant >= t_on - 1e-9) & (t_plant < t_off - 1e-9)] = height
     scale = expected_net_heave_rms(rao, sea, heading, config.crane, n_points=4001)
-    return Episode(sea, heading, winch, z, mru, preview, disturbance, noise, max(scale, 1e-6))
+    return Episode(sea, heading, winch, z, mru, preview, disturbance, noise, setpoint, max(scale, 1e-6))
 
 
 def _conditions(config: AHCConfig, rng: np.random.Generator) -> tuple[SeaState, float, WinchParams]:

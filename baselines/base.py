@@ -1,0 +1,175 @@
+"""One interface for classical and learned controllers, and the closed-loop run they share.
+
+Every policy (a baseline here, an SB3 agent, a user's object) offers
+``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)`` and
+``reset()``, and declares ``control_dt`` (s) and ``knowledge`` (``causal``: measurements up to
+now; ``preview``: the future reference over ``preview_s``; ``oracle``: the whole record).
+
+Classical controllers need more than the RL observation (the true plant state, reference
+derivatives, the previewed reference). They get it through one documented channel:
+:class:`LoopInputs`, the exogenous signals of a run sampled at the plant step, handed to
+``run(inputs) -> LoopHistory``. ``run`` integrates the same plant kernel as the env
+(:func:`ahc_env.plant.step_inplace_nb`), in compiled code, so a 1 kHz controller scores a
+1000 s record in milliseconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+from ahc_env.envs.episode import Episode
+from ahc_env.plant import WinchParams
+from ahc_env.sea.record import MAX_DERIVATIVE, SampledSignal
+
+KNOWLEDGE = ("causal", "preview", "oracle")
+#: Limit on every baseline's command ``|u_p|``: the authors clipped controller outputs at 200.
+COMMAND_LIMIT = 200.0
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """What the harness needs of any policy (SB3 agents satisfy it as they are)."""
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]: ...
+
+
+@dataclass(frozen=True, eq=False)
+class LoopInputs:
+    """Exogenous signals of one closed-loop run, sampled at the plant step ``dt_s``.
+
+    Attributes
+    ----------
+    dt_s : float
+        Plant step ``h``, s (1 ms for the study's controllers).
+    t_s : ndarray, shape (n + 1,)
+        Plant instants ``k h``, s.
+    z_winch : ndarray, shape (n + 1,)
+        Net heave at the winch, m.
+    reference : ndarray, shape (5, n + 1)
+        ``r = -z_winch + setpoint`` and its exact time derivatives 1..4 (m / s^i).
+    setpoint : ndarray, shape (n + 1,)
+        Commanded payload offset (0 except in the offset-tracking scenarios), m.
+    disturbance : ndarray, shape (n,)
+        Acceleration on the rope held over each plant step, m/s^2.
+    noise : ndarray, shape (n + 1,)
+        Encoder noise added to the measured rope length, m.
+    winch : WinchParams
+        Plant parameters.
+    """
+
+    dt_s: float
+    t_s: np.ndarray
+    z_winch: np.ndarray
+    reference: np.ndarray
+    setpoint: np.ndarray
+    disturbance: np.ndarray
+    noise: np.ndarray
+    winch: WinchParams
+
+    @property
+    def n_steps(self) -> int:
+        return self.t_s.size - 1
+
+    def steps_per(self, period_s: float) -> int:
+        """Plant steps in one control period; raise unless ``period_s`` is a whole multiple."""
+        ratio = period_s / self.dt_s
+        if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+            raise ValueError(f"control period {period_s} s is not a whole multiple of the plant step {self.dt_s} s")
+        return int(round(ratio))
+
+
+def loop_inputs(net_heave: SampledSignal, winch: WinchParams, dt_s: float, duration_s: float,
+                disturbance: np.ndarray | None = None, noise: np.ndarray | None = None,
+                setpoint: np.ndarray | None = None) -> LoopInputs:
+    """Sample a net-heave record (and optional disturbance, noise, setpoint) at the plant step.
+
+    Parameters
+    ----------
+    net_heave : SampledSignal
+        ``z_winch``, m (an env episode's, or the study authors' own record).
+    winch : WinchParams
+    dt_s, duration_s : float
+        Plant step and run length, s.
+    disturbance : ndarray, optional
+        At least ``n`` values held over the plant steps, m/s^2 (zero by default).
+    noise, setpoint : ndarray, optional
+        At least ``n + 1`` values at the plant instants, m (zero by default).
+    """
+    n = int(round(duration_s / dt_s))
+    t = np.arange(n + 1) * dt_s
+
+    def take(name: str, values: np.ndarray | None, size: int) -> np.ndarray:
+        if values is None:
+            return np.zeros(size)
+        a = np.asarray(values, dtype=float).reshape(-1)
+        if a.size < size:
+            raise ValueError(f"{name} has {a.size} samples; the run needs {size}")
+        if not np.all(np.isfinite(a[:size])):
+            raise ValueError(f"{name} contains NaN or inf")
+        return a[:size].copy()
+
+    sp = take("setpoint", setpoint, n + 1)
+    reference = np.stack([-net_heave.evaluate(t, order) for order in range(MAX_DERIVATIVE + 1)])
+    reference[0] += sp
+    return LoopInputs(dt_s, t, -reference[0] + sp, reference, sp,
+                      take("disturbance", disturbance, n), take("noise", noise, n + 1), winch)
+
+
+def episode_loop_inputs(episode: Episode, sim_dt: float, duration_s: float,
+                        setpoint: np.ndarray | None = None) -> LoopInputs:
+    """:func:`loop_inputs` of an env :class:`Episode`: the very signals the env uses.
+
+    ``sim_dt`` must be the episode's plant step (the env's ``sim_dt``).
+    """
+    return loop_inputs(episode.net_heave, episode.winch, sim_dt, duration_s,
+                       episode.disturbance, episode.noise, setpoint)
+
+
+@dataclass(eq=False)
+class LoopHistory:
+    """What a closed-loop run records at every plant step (arrays of shape (n + 1,)).
+
+    ``command[k]`` is the command held over ``[t_k, t_k+1)``; its last entry repeats the one
+    before. ``extra`` holds controller diagnostics (e.g. MPC solve times).
+    """
+
+    t_s: np.ndarray
+    z_winch: np.ndarray
+    rope: np.ndarray
+    command: np.ndarray
+    swash: np.ndarray
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def payload(self) -> np.ndarray:
+        return self.z_winch + self.rope
+
+
+class Controller:
+    """Base of the classical controllers: a name, a control period, what it knows, a config.
+
+    Subclasses implement :meth:`run`; :meth:`predict` serves the ones whose law needs only
+    the env's observation.
+    """
+
+    name: ClassVar[str] = ""
+    knowledge: ClassVar[str] = "causal"
+    control_dt: float = 1e-3
+    preview_s: float = 0.0
+
+    def reset(self) -> None:
+        """Forget the controller's internal state (filters, integrators, warm starts)."""
+
+    def run(self, inputs: LoopInputs) -> LoopHistory:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        raise NotImplementedError(
+            f"{self.name} needs the true plant state or reference derivatives; run it with "
+            "run(loop_inputs(...)) (the harness does) rather than through observations"
+        )

@@ -1,0 +1,1 @@
+"""Evaluation: named scenarios, the scoring harness, the paper's reproduction and ``ahc-eval``."""
