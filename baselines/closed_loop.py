@@ -40,23 +40,25 @@ def _lqi(x, e, h, params, state):
 
 
 @numba.njit(cache=True)
+def _cax(params, row, x):
+    # (C A^row) x, with the rows stored from params[4] on (4 values each)
+    o = 4 + 4 * row
+    return params[o] * x[0] + params[o + 1] * x[1] + params[o + 2] * x[2] + params[o + 3] * x[3]
+
+
+@numba.njit(cache=True)
 def _smc(x, ref, k_idx, params):
     # S = e''' + 3k e'' + 3k^2 e' + k^3 e with e^(i) = r^(i) - C A^i x (relative degree 4), and
     # S' = -kp sgn(S) - alpha S solved for u: C A^3 B u = r'''' - C A^4 x + 3k e''' + 3k^2 e''
     # + k^3 e' + kp sgn(S) + alpha S.  params = [k, kp, alpha, divisor, C A^0..4 (5 x 4)].
     k, kp, alpha, divisor = params[0], params[1], params[2], params[3]
-    e = np.empty(4)
-    for i in range(4):
-        cax = 0.0
-        for j in range(4):
-            cax += params[4 + 4 * i + j] * x[j]
-        e[i] = ref[i, k_idx] - cax
-    ca4x = 0.0
-    for j in range(4):
-        ca4x += params[20 + j] * x[j]
-    s = e[3] + 3 * k * e[2] + 3 * k * k * e[1] + k**3 * e[0]
+    e0 = ref[0, k_idx] - _cax(params, 0, x)
+    e1 = ref[1, k_idx] - _cax(params, 1, x)
+    e2 = ref[2, k_idx] - _cax(params, 2, x)
+    e3 = ref[3, k_idx] - _cax(params, 3, x)
+    s = e3 + 3 * k * e2 + 3 * k * k * e1 + k * k * k * e0
     sgn = 1.0 if s > 0 else (-1.0 if s < 0 else 0.0)
-    num = ref[4, k_idx] - ca4x + 3 * k * e[3] + 3 * k * k * e[2] + k**3 * e[1] + kp * sgn + alpha * s
+    num = ref[4, k_idx] - _cax(params, 4, x) + 3 * k * e3 + 3 * k * k * e2 + k * k * k * e1 + kp * sgn + alpha * s
     return num / divisor
 
 
