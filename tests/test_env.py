@@ -227,9 +227,9 @@ def test_domain_randomisation_varies_conditions_per_reset():
 
 
 def test_disturbance_and_noise_options_change_the_right_signals():
-    base = AHCEnv(**SHORT)
-    noisy = AHCEnv(noise="high", **SHORT)
-    disturbed = AHCEnv(disturbance="paper", **SHORT)
+    base = AHCEnv(sim_dt=0.01, **SHORT)
+    noisy = AHCEnv(noise="high", sim_dt=0.01, **SHORT)
+    disturbed = AHCEnv(disturbance="paper", sim_dt=0.01, **SHORT)
     outs = []
     for env in (base, noisy, disturbed):
         obs, _ = env.reset(seed=9)

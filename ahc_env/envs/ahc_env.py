@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ahc_env.envs.config import AHCConfig
-from ahc_env.envs.core import OBS_NAMES, AHCCore
+from ahc_env.envs.core import INFO_KEYS, OBS_NAMES, AHCCore
 
 
 def episode_seed(np_random: np.random.Generator) -> np.random.SeedSequence:
@@ -85,8 +85,9 @@ class AHCEnv(gym.Env):
       (5.9 m, 12 s), or a mapping ``{"Hs": m, "Tp": s, "gamma": JONSWAP factor}``.
     - ``heading_deg``: wave heading, 180 = head seas (135 default).
     - ``episode_s``: episode length, s (200). ``control_dt``: control period, s (0.05).
-      ``sim_dt``: plant step, s (0.01), over which the disturbance is held; ``control_dt``
-      must be a whole multiple of it.
+      ``sim_dt``: plant step, s, over which the disturbance is held; ``control_dt`` must be a
+      whole multiple of it. Default: ``control_dt`` (the plant is integrated exactly over
+      any step), or 0.01 s when a disturbance or noise is on.
     - ``disturbance``: ``None``, ``"paper"`` (flat 1e-3 (m/s^2)^2 s/rad on 0-0.5 rad/s), a
       density on that band, or a :class:`~ahc_env.sea.FlatBand`.
     - ``noise``: ``None``, ``"low"`` (1e-6 m^2 s/rad on 3.14-50 rad/s), ``"high"`` (1e-3), a
@@ -166,13 +167,14 @@ class AHCEnv(gym.Env):
         else:
             self._action[:] = check_action(action, ((1,),))
         core.step(self._action)
-        info = core.info(0)
+        values = core.out[0].tolist()
+        info = dict(zip(INFO_KEYS, values[3:]))
         if self.render_mode is not None:
             self._record(info)
-        terminated, truncated = bool(core.terminated[0]), bool(core.truncated[0])
+        terminated, truncated = values[1] > 0, values[2] > 0
         if terminated or truncated:
             self._started = False
-        return core.obs[0].copy(), float(core.reward[0]), terminated, truncated, info
+        return core.obs[0].copy(), values[0], terminated, truncated, info
 
     def _record(self, info: dict[str, float]) -> None:
         if self.render_mode is not None:

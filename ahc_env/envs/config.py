@@ -16,6 +16,8 @@ from ahc_env.vessel.motion import CraneGeometry
 
 #: Keys a domain-randomisation mapping may hold, each a ``(low, high)`` range drawn uniformly.
 RANDOMIZE_KEYS = ("hs_m", "tp_s", "heading_deg", "payload_mass_kg")
+#: Plant step when a disturbance or sensor noise is on (they are held over it), s.
+NOISY_SIM_DT = 0.01
 #: Step of the wave record the env draws its signals from (the study's 0.1 s).
 RECORD_DT_S = 0.1
 
@@ -62,7 +64,7 @@ class AHCConfig:
         heading_deg: float = 135.0,
         episode_s: float = 200.0,
         control_dt: float = 0.05,
-        sim_dt: float = 0.01,
+        sim_dt: float | None = None,
         disturbance: None | str | float | FlatBand = None,
         noise: None | str | float | FlatBand = None,
         payload_mass: float | None = None,
@@ -82,6 +84,10 @@ class AHCConfig:
         heading = require_in_range("heading_deg", heading_deg, -360.0, 360.0, "deg") % 360.0
         episode = require_positive("episode_s", episode_s, "s")
         control = require_positive("control_dt", control_dt, "s")
+        disturbance_band = _band("disturbance", disturbance, {"paper": PAPER_DISTURBANCE}, PAPER_DISTURBANCE)
+        noise_band = _band("noise", noise, PAPER_NOISE, PAPER_NOISE["low"])
+        if sim_dt is None:
+            sim_dt = default_sim_dt(control, disturbance_band is not None or noise_band is not None)
         sim = require_positive("sim_dt", sim_dt, "s")
         ratio = control / sim
         if sim > control or abs(ratio - round(ratio)) > 1e-9 * ratio:
@@ -121,8 +127,7 @@ class AHCConfig:
         record = math.ceil(record / RECORD_DT_S - 1e-9) * RECORD_DT_S
         return cls(
             sea_state=sea, heading_deg=heading, episode_s=episode, control_dt=control, sim_dt=sim,
-            disturbance=_band("disturbance", disturbance, {"paper": PAPER_DISTURBANCE}, PAPER_DISTURBANCE),
-            noise=_band("noise", noise, PAPER_NOISE, PAPER_NOISE["low"]),
+            disturbance=disturbance_band, noise=noise_band,
             winch=params, crane=geometry,
             command_scale=require_positive("command_scale", command_scale),
             preview_steps=int(preview_steps), preview_dt=preview, randomize=randomize,
@@ -140,6 +145,19 @@ class AHCConfig:
     def n_sub(self) -> int:
         """Plant steps per control step."""
         return int(round(self.control_dt / self.sim_dt))
+
+
+def default_sim_dt(control_dt: float, stochastic_inputs: bool) -> float:
+    """The plant step when the user names none.
+
+    The plant is integrated exactly over any step with the command held, so without a
+    disturbance or sensor noise one step per control period loses nothing. A disturbance is
+    held over each plant step and the noise band reaches 50 rad/s, so with either the plant
+    steps at 0.01 s (or the largest divisor of ``control_dt`` below it).
+    """
+    if not stochastic_inputs or control_dt <= NOISY_SIM_DT:
+        return control_dt
+    return control_dt / math.ceil(control_dt / NOISY_SIM_DT - 1e-9)
 
 
 def _validate_randomize(randomize: Mapping[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:

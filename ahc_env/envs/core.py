@@ -13,7 +13,7 @@ import numpy as np
 
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.episode import Episode, draw_episode, plant_discretization
-from ahc_env.plant import step_inplace_nb
+from ahc_env.plant import step_row_nb
 
 #: Names of the observation components before the preview, in order.
 OBS_NAMES = (
@@ -26,6 +26,8 @@ PRESSURE_SCALE_PA = 4e7
 SIGNAL_BOUND = 50.0
 # Layout of AHCCore.signals[i, k]: heave (value, velocity, acceleration), noise, setpoint, preview.
 _NOISE, _SETPOINT, _PREVIEW = 3, 4, 5
+#: The ``info`` of every step, in the order of ``AHCCore.out[i, 3:]``.
+INFO_KEYS = ("t", "z_winch", "rope", "payload", "u", "x_p", "reference")
 
 
 def observation_bounds(config: AHCConfig) -> np.ndarray:
@@ -43,7 +45,8 @@ class AHCCore:
     ``signals[i, k] = [z_winch, velocity, acceleration, encoder noise, setpoint, preview...]``
     at control instant ``k``; ``per_env[i] = [heave scale, full-swash rope speed]``;
     ``plant[i]`` the exact discretisation (``WinchDiscretization.coef``);
-    ``out[i] = [reward, terminated, truncated]``; ``substeps[i, s] = [rope, swash, command]``
+    ``out[i] = [reward, terminated, truncated, *info]`` (:data:`INFO_KEYS`), written by the
+    compiled step so a step builds no arrays in Python; ``substeps[i, s] = [rope, swash, command]``
     at the start of plant step ``s`` of the last control period.
     """
 
@@ -58,11 +61,11 @@ class AHCCore:
         self.signals = np.zeros((n, c.n_steps + 1, _PREVIEW + c.preview_steps))
         self.disturbance = np.zeros((n, c.n_steps, c.n_sub))
         self.per_env = np.ones((n, 2))
-        self.settings = np.array([c.command_scale, c.rope_travel_m, c.command_penalty, c.n_steps])
+        self.settings = np.array([c.command_scale, c.rope_travel_m, c.command_penalty, c.n_steps, c.control_dt])
         self.plant = np.repeat(plant_discretization(c.winch, c.sim_dt).coef[None], n, axis=0)
         self.episodes: list[Episode | None] = [None] * n
         self.obs = np.zeros((n, self.bounds.size), dtype=np.float32)
-        self.out = np.zeros((n, 3))
+        self.out = np.zeros((n, 3 + len(INFO_KEYS)))
         self.substeps = np.zeros((n, c.n_sub, 3))
         self._all = np.ones(n, dtype=bool)
 
@@ -96,7 +99,8 @@ class AHCCore:
         self.disturbance[i] = ep.disturbance
         self.per_env[i] = (ep.heave_scale_m, ep.winch.max_rope_speed_m_s)
         self.plant[i] = plant_discretization(ep.winch, self.config.sim_dt).coef
-        _observe(i, self.x, self.k, self.signals, self.per_env, self.bounds, self.obs)
+        _observe(i, self.x, self.k, self.u, self.signals, self.per_env, self.bounds, self.settings,
+                 self.obs, self.out)
 
     def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> None:
         """Advance the ``active`` envs (all by default) by one control period.
@@ -110,33 +114,35 @@ class AHCCore:
 
     def info_arrays(self) -> dict[str, np.ndarray]:
         """:meth:`info` of every env as arrays of shape ``(n,)``."""
-        z = self.signals[np.arange(self.n), self.k, 0]
-        rope = self.x[:, 3].copy()
-        return {"t": self.k * self.config.control_dt, "z_winch": z, "rope": rope, "payload": z + rope,
-                "u": self.u.copy(), "x_p": self.x[:, 0].copy(), "reference": -z}
+        block = self.out[:, 3:].T.copy()  # one copy; each key is a row of it
+        return dict(zip(INFO_KEYS, block))
 
     def info(self, i: int) -> dict[str, float]:
-        """Plain-float diagnostics of env ``i`` at its current instant."""
-        k = int(self.k[i])
-        z = float(self.signals[i, k, 0])
-        rope = float(self.x[i, 3])
-        return {
-            "t": k * self.config.control_dt, "z_winch": z, "rope": rope, "payload": z + rope,
-            "u": float(self.u[i]), "x_p": float(self.x[i, 0]),
-            "reference": -z + float(self.signals[i, k, _SETPOINT]),
-        }
+        """Plain-float diagnostics of env ``i`` at its current instant (:data:`INFO_KEYS`)."""
+        return dict(zip(INFO_KEYS, self.out[i, 3:].tolist()))
 
 
-@numba.njit(cache=True)
-def _observe(i, x, k, signals, per_env, bounds, obs):
-    sig = signals[i, k[i]]
-    rope = x[i, 3] + sig[_NOISE]
+@numba.njit(cache=True, inline="always")
+def _observe(i, x, k, u, signals, per_env, bounds, settings, obs, out):
+    # Indexes signals[i, kk, j] directly: a row view would cost reference counting per call.
+    kk = k[i]
+    z = signals[i, kk, 0]
+    setpoint = signals[i, kk, _SETPOINT]
+    rope = x[i, 3] + signals[i, kk, _NOISE]
     values = (rope, x[i, 0], x[i, 1] / PRESSURE_SCALE_PA, x[i, 2] / per_env[i, 1],
-              sig[0], sig[1], sig[2], sig[0] + rope, sig[_SETPOINT])
+              z, signals[i, kk, 1], signals[i, kk, 2], z + rope, setpoint)
     for j in range(9):
         obs[i, j] = min(max(values[j], -bounds[j]), bounds[j])
-    for j in range(_PREVIEW, sig.shape[0]):
-        obs[i, 4 + j] = min(max(sig[j], -bounds[4 + j]), bounds[4 + j])
+    for j in range(_PREVIEW, signals.shape[2]):
+        obs[i, 4 + j] = min(max(signals[i, kk, j], -bounds[4 + j]), bounds[4 + j])
+    # info: t, z_winch, rope, payload, u, x_p, reference
+    out[i, 3] = kk * settings[4]
+    out[i, 4] = z
+    out[i, 5] = x[i, 3]
+    out[i, 6] = z + x[i, 3]
+    out[i, 7] = u[i]
+    out[i, 8] = x[i, 0]
+    out[i, 9] = setpoint - z
 
 
 @numba.njit(cache=True)
@@ -153,10 +159,10 @@ def _step_all(active, x, k, u, actions, signals, disturbance, per_env, settings,
             substeps[i, s, 0] = x[i, 3]
             substeps[i, s, 1] = x[i, 0]
             substeps[i, s, 2] = u[i]
-            step_inplace_nb(x[i], u[i], disturbance[i, kk, s], plant[i])
+            step_row_nb(x, i, u[i], disturbance[i, kk, s], plant, i)
         k[i] = kk + 1
         error = (signals[i, kk + 1, 0] + x[i, 3] - signals[i, kk + 1, _SETPOINT]) / per_env[i, 0]
         out[i, 0] = -error * error - command_penalty * a * a
         out[i, 1] = 1.0 if abs(x[i, 3]) > rope_travel else 0.0
         out[i, 2] = 1.0 if k[i] >= n_steps else 0.0
-        _observe(i, x, k, signals, per_env, bounds, obs)
+        _observe(i, x, k, u, signals, per_env, bounds, settings, obs, out)

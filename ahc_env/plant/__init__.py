@@ -19,6 +19,7 @@ from .winch import (
     state_space,
     step,
     step_inplace_nb,
+    step_row_nb,
 )
 
 __all__ = [
@@ -31,4 +32,5 @@ __all__ = [
     "state_space",
     "step",
     "step_inplace_nb",
+    "step_row_nb",
 ]

@@ -63,6 +63,7 @@ __all__ = [
     "discretize",
     "step",
     "step_inplace_nb",
+    "step_row_nb",
     "simulate",
     "STATE_NAMES",
 ]
@@ -308,6 +309,22 @@ def _data_ptr(typingctx, arr):
     return types.CPointer(types.float64)(arr), codegen
 
 
+@intrinsic
+def row_ptr(typingctx, arr, i):
+    """Pointer to ``arr[i, 0]`` of a C-contiguous 2-D float64 array (no view is created)."""
+    if not (isinstance(arr, types.Array) and arr.ndim == 2 and arr.dtype == types.float64
+            and arr.layout == "C" and isinstance(i, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, value=args[0])
+        ncols = builder.extract_value(ary.shape, 1)
+        index = context.cast(builder, args[1], signature.args[1], types.intp)
+        return builder.gep(ary.data, [builder.mul(index, ncols)])
+
+    return types.CPointer(types.float64)(arr, i), codegen
+
+
 @numba.njit(cache=True)
 def _segment(c, mode, tau, w):
     """Transition of one linear segment of ``mode`` lasting ``tau``, written to ``w[0:24]``.
@@ -414,22 +431,11 @@ def _fill_transitions(coef):
 
 
 @numba.njit(cache=True)
-def step_inplace_nb(x, u, d, coef):
-    """Advance one winch state by one step, in place (numba kernel; the only implementation).
+def _step_ptr(x, u, d, coef):
+    """:func:`step_inplace_nb` on raw pointers to the 4 states and to ``coef``.
 
-    Parameters
-    ----------
-    x : float64 array, shape (4,), C-contiguous
-        State ``[x_p, dp, zw_dot, zw]``, overwritten with the state one step later.
-    u, d : float
-        Command and disturbance (m/s^2), held over the step. Not validated here: the caller's
-        inner loop owns that (:func:`step` checks them).
-    coef : float64 array
-        ``WinchDiscretization.coef`` (also ``*disc.kernel_args()``).
-
-    Notes
-    -----
-    A ``x_p`` outside the stops is first projected onto them (the plant can never be there).
+    Batched callers hand it rows of 2-D arrays (:func:`row_ptr`) and so create no array views,
+    whose reference counting would cost more than the step itself.
     """
     dt = coef[_DT]
     lim = coef[_LIM]
@@ -469,7 +475,7 @@ def step_inplace_nb(x, u, d, coef):
             t_hit = tw * math.log1p((-lim - xp0) / (u + lim))
 
     if t_hit < dt:
-        _hit_step(_data_ptr(x), u, d, mode, t_hit, stop, _data_ptr(coef))
+        _hit_step(x, u, d, mode, t_hit, stop, coef)
     else:
         x0 = x[0]
         x1 = x[1]
@@ -499,11 +505,40 @@ def step_inplace_nb(x, u, d, coef):
 
 
 @numba.njit(cache=True)
+def step_inplace_nb(x, u, d, coef):
+    """Advance one winch state by one step, in place (numba kernel; the only implementation).
+
+    Parameters
+    ----------
+    x : float64 array, shape (4,), C-contiguous
+        State ``[x_p, dp, zw_dot, zw]``, overwritten with the state one step later.
+    u, d : float
+        Command and disturbance (m/s^2), held over the step. Not validated here: the caller's
+        inner loop owns that (:func:`step` checks them).
+    coef : float64 array
+        ``WinchDiscretization.coef`` (also ``*disc.kernel_args()``).
+
+    Notes
+    -----
+    A ``x_p`` outside the stops is first projected onto them (the plant can never be there).
+    Loops over many plants call :func:`step_row_nb` instead, which takes rows of 2-D arrays.
+    """
+    _step_ptr(_data_ptr(x), u, d, _data_ptr(coef))
+
+
+@numba.njit(cache=True, inline="always")
+def step_row_nb(x, i, u, d, coef, j):
+    """:func:`step_inplace_nb` on row ``i`` of a states array ``x`` (N, 4) with row ``j`` of a
+    coefficient array ``coef`` (M, 200), both C-contiguous float64."""
+    _step_ptr(row_ptr(x, i), u, d, row_ptr(coef, j))
+
+
+@numba.njit(cache=True)
 def _step_batch(x, u, d, out, coef):
     for i in range(x.shape[0]):
         for j in range(4):
             out[i, j] = x[i, j]
-        step_inplace_nb(out[i], u[i], d[i], coef)
+        _step_ptr(row_ptr(out, i), u[i], d[i], _data_ptr(coef))
 
 
 @numba.njit(cache=True)
@@ -513,7 +548,7 @@ def _simulate_nb(x0, u, d, out, coef):
     for t in range(u.shape[0]):
         for j in range(4):
             out[t + 1, j] = out[t, j]
-        step_inplace_nb(out[t + 1], u[t], d[t], coef)
+        _step_ptr(row_ptr(out, t + 1), u[t], d[t], _data_ptr(coef))
 
 
 # ----------------------------------------------------------------------------------------------
