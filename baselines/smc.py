@@ -70,14 +70,18 @@ def finite_difference_derivatives(r: np.ndarray, dt_s: float, sample_s: float) -
 
 
 class SMCController(Controller):
-    """Model-based SMC; see the module docstring for the variants."""
+    """Model-based SMC; see the module docstring for the variants.
 
-    knowledge = "causal"
+    With exact derivatives it is classed ``preview``: no sensor measures the reference's third
+    and fourth derivatives, so a real vessel needs a motion predictor to supply them. The
+    finite-difference variant uses only the record's samples up to now: ``causal``.
+    """
 
     def __init__(self, config: SMCConfig = SMCConfig(), params: WinchParams = WinchParams(),
                  name: str = "smc") -> None:
         self.config = config
         self.name = name
+        self.knowledge = "causal" if config.derivatives == "finite-difference" else "preview"
         rows = output_derivative_rows(params)
         ss = state_space(params)
         ca3b = float(rows[3] @ ss.B)

@@ -50,11 +50,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--num-envs", type=int, default=1024)
     parser.add_argument("--steps", type=int, default=20000)
+    parser.add_argument("--rounds", type=int, default=5)
     args = parser.parse_args()
     # Episodes long enough that resets stay out of the timed loop's way, as in training.
     kwargs = {"episode_s": 1000.0}
-    ahc = single_steps_per_s("AHC-v0", args.steps, **kwargs)
-    cart = single_steps_per_s("CartPole-v1", args.steps)
+    # Alternate the two in rounds and keep each one's best: other jobs on the machine then
+    # slow both alike instead of skewing the ratio.
+    ahc = cart = 0.0
+    for _ in range(args.rounds):
+        ahc = max(ahc, single_steps_per_s("AHC-v0", args.steps, **kwargs))
+        cart = max(cart, single_steps_per_s("CartPole-v1", args.steps))
     print(f"single env: AHC-v0 {ahc:,.0f} steps/s ({1e6 / ahc:.1f} us), CartPole-v1 {cart:,.0f} steps/s "
           f"({1e6 / cart:.1f} us); ratio {ahc / cart:.2f}")
 

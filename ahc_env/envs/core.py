@@ -42,8 +42,8 @@ class AHCCore:
     """State and episodes of ``n`` environments that share one :class:`AHCConfig`.
 
     Arrays are grouped so the compiled step takes few arguments (each costs dispatch time):
-    ``signals[i, k] = [z_winch, velocity, acceleration, encoder noise, setpoint, preview...]``
-    at control instant ``k``; ``per_env[i] = [heave scale, full-swash rope speed]``;
+    ``signals[k, i] = [z_winch, velocity, acceleration, encoder noise, setpoint, preview...]``
+    at control instant ``k`` (instant-major, so a step of synchronised envs reads one block); ``per_env[i] = [heave scale, full-swash rope speed]``;
     ``plant[i]`` the exact discretisation (``WinchDiscretization.coef``);
     ``out[i] = [reward, terminated, truncated, *info]`` (:data:`INFO_KEYS`), written by the
     compiled step so a step builds no arrays in Python; ``substeps[i, s] = [rope, swash, command]``
@@ -58,8 +58,8 @@ class AHCCore:
         self.x = np.zeros((n, 4))
         self.k = np.zeros(n, dtype=np.int64)
         self.u = np.zeros(n)
-        self.signals = np.zeros((n, c.n_steps + 1, _PREVIEW + c.preview_steps))
-        self.disturbance = np.zeros((n, c.n_steps, c.n_sub))
+        self.signals = np.zeros((c.n_steps + 1, n, _PREVIEW + c.preview_steps))
+        self.disturbance = np.zeros((c.n_steps, n, c.n_sub))
         self.per_env = np.ones((n, 2))
         self.settings = np.array([c.command_scale, c.rope_travel_m, c.command_penalty, c.n_steps, c.control_dt])
         self.plant = np.repeat(plant_discretization(c.winch, c.sim_dt).coef[None], n, axis=0)
@@ -92,11 +92,11 @@ class AHCCore:
         self.k[i] = 0
         self.u[i] = 0.0
         self.out[i] = 0.0
-        self.signals[i, :, :3] = ep.mru
-        self.signals[i, :, _NOISE] = ep.noise[:: self.config.n_sub]
-        self.signals[i, :, _SETPOINT] = ep.setpoint[:: self.config.n_sub]
-        self.signals[i, :, _PREVIEW:] = ep.preview
-        self.disturbance[i] = ep.disturbance
+        self.signals[:, i, :3] = ep.mru
+        self.signals[:, i, _NOISE] = ep.noise[:: self.config.n_sub]
+        self.signals[:, i, _SETPOINT] = ep.setpoint[:: self.config.n_sub]
+        self.signals[:, i, _PREVIEW:] = ep.preview
+        self.disturbance[:, i] = ep.disturbance
         self.per_env[i] = (ep.heave_scale_m, ep.winch.max_rope_speed_m_s)
         self.plant[i] = plant_discretization(ep.winch, self.config.sim_dt).coef
         _observe(i, self.x, self.k, self.u, self.signals, self.per_env, self.bounds, self.settings,
@@ -124,17 +124,17 @@ class AHCCore:
 
 @numba.njit(cache=True, inline="always")
 def _observe(i, x, k, u, signals, per_env, bounds, settings, obs, out):
-    # Indexes signals[i, kk, j] directly: a row view would cost reference counting per call.
+    # Indexes signals[kk, i, j] directly: a row view would cost reference counting per call.
     kk = k[i]
-    z = signals[i, kk, 0]
-    setpoint = signals[i, kk, _SETPOINT]
-    rope = x[i, 3] + signals[i, kk, _NOISE]
+    z = signals[kk, i, 0]
+    setpoint = signals[kk, i, _SETPOINT]
+    rope = x[i, 3] + signals[kk, i, _NOISE]
     values = (rope, x[i, 0], x[i, 1] / PRESSURE_SCALE_PA, x[i, 2] / per_env[i, 1],
-              z, signals[i, kk, 1], signals[i, kk, 2], z + rope, setpoint)
+              z, signals[kk, i, 1], signals[kk, i, 2], z + rope, setpoint)
     for j in range(9):
         obs[i, j] = min(max(values[j], -bounds[j]), bounds[j])
     for j in range(_PREVIEW, signals.shape[2]):
-        obs[i, 4 + j] = min(max(signals[i, kk, j], -bounds[4 + j]), bounds[4 + j])
+        obs[i, 4 + j] = min(max(signals[kk, i, j], -bounds[4 + j]), bounds[4 + j])
     # info: t, z_winch, rope, payload, u, x_p, reference
     out[i, 3] = kk * settings[4]
     out[i, 4] = z
@@ -159,9 +159,9 @@ def _step_all(active, x, k, u, actions, signals, disturbance, per_env, settings,
             substeps[i, s, 0] = x[i, 3]
             substeps[i, s, 1] = x[i, 0]
             substeps[i, s, 2] = u[i]
-            step_row_nb(x, i, u[i], disturbance[i, kk, s], plant, i)
+            step_row_nb(x, i, u[i], disturbance[kk, i, s], plant, i)
         k[i] = kk + 1
-        error = (signals[i, kk + 1, 0] + x[i, 3] - signals[i, kk + 1, _SETPOINT]) / per_env[i, 0]
+        error = (signals[kk + 1, i, 0] + x[i, 3] - signals[kk + 1, i, _SETPOINT]) / per_env[i, 0]
         out[i, 0] = -error * error - command_penalty * a * a
         out[i, 1] = 1.0 if abs(x[i, 3]) > rope_travel else 0.0
         out[i, 2] = 1.0 if k[i] >= n_steps else 0.0
