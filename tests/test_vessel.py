@@ -10,7 +10,7 @@ from scipy import signal
 
 from ahc_env.sea import SEA_STATES, SampledSignal
 from ahc_env.vessel import (
-    CraneGeometry, RaoTable, expected_net_heave_rms, read_rao_csv, simulate_vessel_motion,
+    CraneGeometry, RaoTable, expected_net_heave_rms, from_capytaine, read_rao_csv, simulate_vessel_motion,
     vessel_motion, write_rao_csv,
 )
 
@@ -181,3 +181,22 @@ def test_shipped_kcs_table_against_the_study_panel_code(reference_rao):
     for name, rel in tolerance.items():
         rms = expected_net_heave_rms(ours, SEA_STATES[name], 135.0)
         assert rms == pytest.approx(REFERENCE_RMS[name], rel=rel)
+
+
+def test_capytaine_rao_conversion(reference_rao):
+    xr = pytest.importorskip("xarray", reason="xarray comes with the optional 'hydro' extra (Capytaine)")
+    # A Capytaine-shaped RAO: exp(-i w t) convention, wave_direction in rad, radiating_dof names.
+    beta = np.radians(reference_rao.heading_deg[:3])
+    values = np.stack([np.conj(getattr(reference_rao, dof)[:3]) for dof in ("heave", "roll", "pitch")], axis=-1)
+    values = np.concatenate([np.zeros_like(values[..., :1]), values], axis=-1)  # plus a Surge column
+    da = xr.DataArray(values.transpose(1, 0, 2), dims=("omega", "wave_direction", "radiating_dof"),
+                      coords={"omega": reference_rao.omega_rad_s, "wave_direction": beta,
+                              "radiating_dof": ["Surge", "Heave", "Roll", "Pitch"]})
+    table = from_capytaine(da)
+    np.testing.assert_allclose(table.heading_deg, reference_rao.heading_deg[:3])
+    np.testing.assert_allclose(table.roll, reference_rao.roll[:3])
+    np.testing.assert_allclose(table.heave, reference_rao.heave[:3])
+    with pytest.raises(ValueError, match="Pitch"):
+        from_capytaine(da.sel(radiating_dof=["Surge", "Heave", "Roll"]))
+    with pytest.raises(ValueError, match="dims"):
+        from_capytaine(da.isel(wave_direction=0))
