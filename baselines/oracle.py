@@ -73,7 +73,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ahc_env.metrics import SCORE_WINDOW_S, window_mask
-from ahc_env.plant import WinchParams, discretize, step_inplace_nb
+from ahc_env.plant import discretize, step_inplace_nb
 
 from .base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
 
@@ -353,7 +353,7 @@ class _Problem:
 
     def evaluate(self, command: np.ndarray) -> dict:
         """Linear-model states, payload and normalised objective of a held command sequence."""
-        N, S = self.N, self.S
+        N = self.N
         u = np.asarray(command, dtype=float).reshape(-1)
         if u.shape != (N,):
             raise ValueError(f"command must have shape ({N},), got {u.shape}")

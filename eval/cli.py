@@ -1,9 +1,18 @@
-"""``ahc-eval``: score policies on the study's scenarios. This module only parses and prints.
+"""``ahc-eval``: score policies on the study's scenarios and keep a leaderboard. Parse and print only.
 
 Commands::
 
-    ahc-eval run --policy pd --scenario moderate [--seed 0] [--duration 1000] [--format json]
+    ahc-eval [--db PATH] [--out DIR] [--policies A,B] [--scenarios X,Y] [--seed 0] [--duration 1000]
+        the main job: every baseline, the oracle and the shipped agents on the whole suite;
+        prints the tables, stores every run, writes report.md and PNG figures to --out
+    ahc-eval suite ...              the same, by name
+    ahc-eval run --policy SPEC --scenario NAME [--seed 0] [--duration 1000] [--db PATH] [--format json]
+    ahc-eval leaderboard [--db PATH] [--format table|json|csv|markdown] [--view ranking|runs]
+    ahc-eval list                   scenarios and policies
     ahc-eval reproduce [--histories NPZ] [--duration 1000] [--format table|json|markdown]
+
+A policy SPEC is a baseline name, a shipped agent name, ``ALGO:PATH.zip`` or ``module:callable``.
+The database defaults to ``./ahc-eval.db`` (or ``$AHC_EVAL_DB``).
 """
 
 from __future__ import annotations
@@ -12,15 +21,18 @@ import argparse
 import json
 import math
 import sys
+import time
 from collections.abc import Sequence
 from typing import Any
 
 import baselines
-from eval.harness import run
+from eval.findings import check_findings
 from eval.reproduce import reproduce
 from eval.scenarios import SCENARIOS, get_scenario
 
 FORMATS = ("table", "json", "markdown")
+BOARD_FORMATS = ("table", "json", "csv", "markdown")
+DEFAULT_OUT = "ahc-eval-report"
 
 
 def _positive(text: str) -> float:
@@ -43,20 +55,63 @@ def _seed(text: str) -> int:
     return value
 
 
+def _names(text: str) -> list[str]:
+    return [t.strip() for t in text.split(",") if t.strip()]
+
+
+def _overrides(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seed", type=_seed, default=0, help="evaluation seed (default 0)")
+    p.add_argument("--duration", type=_positive, default=1000.0, help="scored seconds after the 60 s start-up (1000)")
+    p.add_argument("--hs", type=_positive, help="override the significant wave height, m")
+    p.add_argument("--tp", type=_positive, help="override the peak period, s")
+    p.add_argument("--heading", type=float, help="override the wave heading, deg (180 = head seas)")
+    p.add_argument("--payload-mass", type=_positive, help="override the payload mass, kg")
+
+
+def _suite_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--db", help="results database (default ./ahc-eval.db or $AHC_EVAL_DB)")
+    p.add_argument("--out", default=DEFAULT_OUT, help=f"report and figures folder (default ./{DEFAULT_OUT})")
+    p.add_argument("--policies", type=_names,
+                   help="comma-separated policy specs (default: every baseline, the oracle and the shipped agents)")
+    p.add_argument("--scenarios", type=_names, help="comma-separated scenario names (default: all)")
+    _overrides(p)
+    p.add_argument("--jobs", type=int, choices=(1, 2), default=2,
+                   help="processes: 2 runs the oracle in a worker beside the rest (default 2)")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures (the report still gets written)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="ahc-eval", description="Score heave-compensation policies.")
+    parser = argparse.ArgumentParser(
+        prog="ahc-eval", description="Score heave-compensation policies. With no command: run the whole suite "
+        "for every baseline, the oracle and the shipped agents, store it and report it.")
+    _suite_options(parser)
     sub = parser.add_subparsers(dest="command")
 
+    p_suite = sub.add_parser("suite", help="run the suite (what ahc-eval does with no command)")
+    _suite_options(p_suite)
+
     p_run = sub.add_parser("run", help="score one policy on one scenario")
-    p_run.add_argument("--policy", required=True, help=f"one of: {', '.join(baselines.NAMES)}")
+    p_run.add_argument("--policy", required=True,
+                       help=f"{', '.join(baselines.NAMES)}, a shipped agent, ALGO:PATH.zip or module:callable")
     p_run.add_argument("--scenario", required=True, help=f"one of: {', '.join(SCENARIOS)}")
-    p_run.add_argument("--seed", type=_seed, default=0, help="evaluation seed (default 0)")
-    p_run.add_argument("--duration", type=_positive, default=1000.0, help="scored seconds after the 60 s start-up")
-    p_run.add_argument("--hs", type=_positive, help="override the significant wave height, m")
-    p_run.add_argument("--tp", type=_positive, help="override the peak period, s")
-    p_run.add_argument("--heading", type=float, help="override the wave heading, deg (180 = head seas)")
-    p_run.add_argument("--payload-mass", type=_positive, help="override the payload mass, kg")
-    p_run.add_argument("--format", choices=FORMATS, default="table")
+    _overrides(p_run)
+    p_run.add_argument("--db", help="also store the run in this database")
+    p_run.add_argument("--format", choices=FORMATS + ("csv",), default="table")
+
+    p_board = sub.add_parser("leaderboard", help="show the stored results")
+    p_board.add_argument("--db", help="results database (default ./ahc-eval.db or $AHC_EVAL_DB)")
+    p_board.add_argument("--format", choices=BOARD_FORMATS, default="table")
+    p_board.add_argument("--view", choices=("ranking", "runs"),
+                         help="ranking (one row per policy) or runs (one row per run); default: ranking for "
+                              "table/markdown, runs for json/csv")
+    p_board.add_argument("--policy", type=_names, help="only these policies (comma-separated)")
+    p_board.add_argument("--scenario", type=_names, help="only these scenarios (runs view)")
+    p_board.add_argument("--knowledge", type=_names, help="only these classes: causal, preview, oracle")
+    p_board.add_argument("--duration", type=_positive, help="scored duration to rank (default: the longest stored)")
+    p_board.add_argument("--all", action="store_true", help="runs view: every stored row, not only the latest")
+
+    sub.add_parser("list", help="list the scenarios and the policies")
 
     p_rep = sub.add_parser("reproduce", help="Tables 4-6 of the study, ours beside the paper's")
     p_rep.add_argument("--histories", help="the study authors' net-heave records (.npz) instead of ours")
@@ -64,39 +119,160 @@ def build_parser() -> argparse.ArgumentParser:
     p_rep.add_argument("--seed", type=_seed, default=0, help="evaluation seed of our records (default 0)")
     p_rep.add_argument("--controllers", help="comma-separated controller names (default: all)")
     p_rep.add_argument("--format", choices=FORMATS, default="table")
+
+    p_find = sub.add_parser("findings", help="check the study's qualitative findings against our runs")
+    p_find.add_argument("--histories", help="the study authors' records (.npz) instead of ours")
+    p_find.add_argument("--duration", type=_positive, default=1000.0, help="scored seconds after the 60 s start-up")
+    p_find.add_argument("--seed", type=_seed, default=0, help="evaluation seed of our records (default 0)")
+    p_find.add_argument("--format", choices=FORMATS, default="table")
     return parser
 
 
-def _fmt(value: Any, column: str = "") -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, float) and column.endswith("_pct"):
-        return f"{value:.2f}"
-    if isinstance(value, float):
-        return f"{value:.4g}" if abs(value) < 1 else f"{value:.2f}"
-    return str(value)
+def _console() -> Any:
+    """A rich console; piped output gets a wide page instead of 80 columns."""
+    from rich.console import Console
+
+    console = Console()
+    return console if console.is_terminal else Console(width=220)
 
 
 def print_rows(rows: list[dict[str, Any]], fmt: str, columns: Sequence[str], title: str = "") -> None:
-    """Print ``rows`` as a rich table, JSON or a markdown table."""
-    if fmt == "json":
-        print(json.dumps(rows, indent=2))
-        return
-    if fmt == "markdown":
-        print("| " + " | ".join(columns) + " |")
-        print("|" + "---|" * len(columns))
-        for r in rows:
-            print("| " + " | ".join(_fmt(r.get(c), c) for c in columns) + " |")
-        return
-    from rich.console import Console
-    from rich.table import Table
+    """Print ``rows`` as a rich table, JSON, CSV or a markdown table."""
+    from eval import report
 
-    table = Table(title=title or None)
-    for c in columns:
-        table.add_column(c, justify="right" if c not in ("sea_state", "controller", "policy", "scenario") else "left")
-    for r in rows:
-        table.add_row(*(_fmt(r.get(c), c) for c in columns))
-    Console().print(table)
+    if fmt == "table":
+        _console().print(report.rich_table(rows, columns, title))
+    else:
+        sys.stdout.write(report.format_rows(rows, fmt, columns) + ("\n" if fmt == "json" else ""))
+
+
+def _overrides_of(args: argparse.Namespace) -> dict[str, Any]:
+    return {"hs": args.hs, "tp": args.tp, "heading": args.heading, "payload_mass": args.payload_mass}
+
+
+def _cmd_run(args: argparse.Namespace) -> None:
+    from eval.suite import run_one
+
+    scenario = get_scenario(args.scenario, **_overrides_of(args))
+    db = None
+    if args.db:
+        from eval.db import open_db
+
+        db = open_db(args.db)
+    record = run_one(args.policy, scenario, args.seed, args.duration, _overrides_of(args))
+    row = record.run_row()
+    if db is not None:
+        record.suite_id = "run"
+        db.insert_run(record.row())
+        db.close()
+    if args.format == "json":
+        print(json.dumps(row, indent=2))
+    else:
+        print_rows([row], args.format, list(row))
+
+
+def _cmd_suite(args: argparse.Namespace) -> None:
+    from pathlib import Path
+
+    from rich.console import Console
+
+    from eval import report
+    from eval.db import default_db_path, open_db
+    from eval.policies import default_policy_specs
+    from eval.suite import SUITE, run_suite, suite_units
+
+    t0 = time.perf_counter()
+    db_path = Path(args.db) if args.db else default_db_path()
+    db = open_db(db_path)
+    specs = args.policies or default_policy_specs()
+    scenario_names = args.scenarios or list(SUITE)
+    err = Console(stderr=True)
+    progress_cm, update = _progress(err, suite_units(len(specs), len(scenario_names)), args.quiet)
+    try:
+        with progress_cm:
+            suite = run_suite(specs, scenario_names, args.seed, args.duration, _overrides_of(args), db=db,
+                              progress=update, jobs=args.jobs)
+    finally:
+        db.close()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    figures = []
+    if not args.no_plots:
+        from eval.plots import write_figures
+
+        if not args.quiet:
+            err.print(f"[dim]writing figures to {out}/ ...[/dim]")
+        figures = write_figures(suite, out)
+    total = time.perf_counter() - t0
+    (out / "report.md").write_text(report.markdown_report(suite, figures, str(db_path), total))
+    console = _console()
+    rows = suite.rows()
+    names = [sc.name for sc in suite.scenarios]
+    for title, trows, cols in report.suite_tables(rows, names):
+        console.print(report.rich_table(trows, cols, title))
+    head = report.headline(report.ranking(rows, names, overrides=True), rows, overrides=True)
+    if head:
+        console.print(head)
+    console.print(f"{len(rows)} runs stored in {db_path}; report {out / 'report.md'} and {len(figures)} figures "
+                  f"in {out}/; {total:.1f} s in all (suite {suite.wall_s:.1f} s)")
+
+
+def _progress(console: Any, total: int, quiet: bool) -> tuple[Any, Any]:
+    from contextlib import nullcontext
+
+    if quiet:
+        return nullcontext(), None
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    bar = Progress(TextColumn("{task.description:<40}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                   console=console, transient=False)
+    task = bar.add_task("ahc-eval suite", total=total)
+
+    def update(text: str, advance: int) -> None:
+        bar.update(task, description=text, advance=advance)
+
+    return bar, update
+
+
+def _cmd_leaderboard(args: argparse.Namespace) -> None:
+    from eval import report
+    from eval.db import open_db
+
+    view = args.view or ("ranking" if args.format in ("table", "markdown") else "runs")
+    with open_db(args.db, create=False) as db:
+        rows = db.rows(latest=not args.all, policy=args.policy, knowledge=args.knowledge,
+                       scenario=args.scenario if view == "runs" else None, duration_s=args.duration)
+    if view == "runs":
+        print_rows(rows, args.format, report.RUN_COLUMNS[:-5] if args.format == "table" else report.RUN_COLUMNS,
+                   title=f"ahc-eval runs ({len(rows)})")
+        return
+    ranked = report.ranking(rows, duration_s=args.duration)
+    if args.format == "json":
+        print(report.to_json(ranked))
+        return
+    dur = ranked[0]["duration_s"] if ranked else None
+    title = ("Leaderboard: composite = mean over the suite of heave compensation % floored at 0"
+             + (f", {dur:g} s scored" if dur else ""))
+    print_rows(ranked, args.format, report.RANKING_COLUMNS, title=title)
+    if args.format == "table":
+        head = report.headline(ranked, rows)
+        if head:
+            print(head)
+
+
+def _cmd_list() -> None:
+    from eval.policies import shipped_agent_names
+
+    print("scenarios:")
+    for sc in SCENARIOS.values():
+        print(f"  {sc.name:<14} v{sc.version}  {sc.description}")
+    print("baselines:")
+    for name in baselines.NAMES:
+        c = baselines.make(name)
+        print(f"  {name:<14} {c.knowledge:<8} control_dt {c.control_dt:g} s, preview {c.preview_s:g} s")
+    agents = shipped_agent_names()
+    print("shipped agents: " + (", ".join(agents) if agents else "none yet (train/agents/)"))
+    print("or any ALGO:PATH.zip (SB3 zip + card) or module:callable returning an object with predict")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -104,14 +280,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         if args.command == "run":
-            scenario = get_scenario(args.scenario, hs=args.hs, tp=args.tp, heading=args.heading,
-                                    payload_mass=args.payload_mass)
-            result = run(baselines.make(args.policy), scenario, args.seed, args.duration)
-            row = result.as_dict()
-            if args.format == "json":
-                print(json.dumps(row, indent=2))
-            else:
-                print_rows([row], args.format, list(row))
+            _cmd_run(args)
         elif args.command == "reproduce":
             controllers = args.controllers.split(",") if args.controllers else None
             kwargs = {"controllers": controllers} if controllers else {}
@@ -121,12 +290,24 @@ def main(argv: Sequence[str] | None = None) -> int:
                        ["sea_state", "controller", "rms_uncompensated_m", "rms_compensated_m",
                         "heave_compensation_pct", "paper_heave_compensation_pct", "difference_pct"],
                        title=f"Heave compensation (Tables 4-6), {source}, 60-{60 + args.duration:g} s")
-        else:
-            parser.print_help()
-            return 2
+        elif args.command == "findings":
+            findings, _ = check_findings(args.histories, args.duration, args.seed)
+            rows = [{"holds": "yes" if f.holds else "no", **f.as_dict()} for f in findings]
+            if args.format == "json":
+                rows = [f.as_dict() for f in findings]
+            print_rows(rows, args.format, ["claim", "holds", "evidence"], title="The study's findings, checked")
+        elif args.command == "leaderboard":
+            _cmd_leaderboard(args)
+        elif args.command == "list":
+            _cmd_list()
+        else:  # no command, or "suite": the main job
+            _cmd_suite(args)
     except ValueError as exc:
         print(f"ahc-eval: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("ahc-eval: interrupted; every finished run is stored, no partial row is", file=sys.stderr)
+        return 130
     return 0
 
 

@@ -111,7 +111,9 @@ def check_findings(histories: str | os.PathLike[str] | None = None, scored_s: fl
                        "swash on its stops: " + ", ".join(f"{n.upper()} {100 * v:.2f}%" for n, v in sat.items())))
     z_rms = scores["moderate"]["pd"].rms_uncompensated_m
     snr = {c: 20 * math.log10(z_rms / noise_rms[c]) for c in ("noise-low", "noise-high")}
-    out.append(Finding("SNR (eq. 38) of the noise cases (the paper quotes 1810 dB and 1.81 dB)", True,
-                       f"low noise {snr['noise-low']:.1f} dB, high noise {snr['noise-high']:.1f} dB "
-                       f"(rms net heave {z_rms:.4f} m)"))
+    for case, quoted in (("noise-low", 1810.0), ("noise-high", 1.81)):
+        out.append(Finding(f"The {case.split('-')[1]} noise has the SNR the paper quotes, {quoted:g} dB (eq. 38)",
+                           abs(snr[case] - quoted) < 1.0,
+                           f"{snr[case]:.2f} dB here (rms net heave {z_rms:.4f} m over rms noise "
+                           f"{noise_rms[case]:.3g} m); SPEC: both quoted figures cannot follow from eq. 38"))
     return out, scores

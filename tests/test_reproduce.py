@@ -77,9 +77,19 @@ def test_histories_without_the_expected_arrays_are_named(tmp_path, capsys):
 def test_findings_on_the_authors_histories(authors_histories, reference_rao_path):
     findings, scores = check_findings(reference_rao_path.parent / "authors_histories.npz", 1000.0)
     verdicts = {f.claim: f.holds for f in findings}
-    assert len(findings) == 8 and all(f.evidence for f in findings)
+    assert len(findings) == 9 and all(f.evidence for f in findings)
     # What this reproduction measures (README, "Which findings hold"):
     assert verdicts["SMC compensates best in slight seas"]
     assert verdicts["LQI compensates worst in every sea state"]
     assert verdicts["LQI is hurt by swash saturation in rough seas"]
     assert scores["moderate"]["mpc"].heave_compensation_pct > scores["moderate"]["pd"].heave_compensation_pct
+    snr = [f for f in findings if "SNR" in f.claim]
+    assert [f.holds for f in snr] == [False, True]  # 1810 dB cannot hold; 1.81 dB does
+
+
+def test_findings_command(capsys):
+    from eval.cli import main as cli
+
+    assert cli(["findings", "--duration", "100", "--format", "json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert {"claim", "holds", "evidence"} <= set(rows[0]) and len(rows) == 9

@@ -15,7 +15,7 @@ from ahc_env.envs.config import RECORD_DT_S, AHCConfig
 from ahc_env.plant import WinchDiscretization, WinchParams, discretize
 from ahc_env.sea.record import SampledSignal
 from ahc_env.sea.spectra import SeaState
-from ahc_env.vessel import expected_net_heave_rms, kcs_rao, simulate_vessel_motion
+from ahc_env.vessel import CraneGeometry, expected_net_heave_rms, kcs_rao, simulate_vessel_motion
 from ahc_env.vessel.rao import RaoTable
 
 
@@ -71,10 +71,9 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence, rao: RaoTable 
     conditions_ss, waves_ss, disturbance_ss, noise_ss = seed.spawn(4)
     sea, heading, winch = _conditions(config, np.random.default_rng(conditions_ss))
 
-    motion = simulate_vessel_motion(
-        sea, heading, config.record_s, np.random.default_rng(waves_ss), rao, RECORD_DT_S, config.crane,
-    )
-    z = motion.net_heave
+    entropy = waves_ss.entropy
+    z = _net_heave(sea, heading, config.record_s, config.crane, rao,
+                   tuple(entropy) if isinstance(entropy, (list, tuple, np.ndarray)) else entropy, waves_ss.spawn_key)
     t = np.arange(config.n_steps + 1) * config.control_dt
     mru = np.stack([z.evaluate(t, order) for order in range(3)], axis=1)
     lead = np.arange(1, config.preview_steps + 1) * config.preview_dt
@@ -97,6 +96,16 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence, rao: RaoTable 
         setpoint[(t_plant >= t_on - 1e-9) & (t_plant < t_off - 1e-9)] = height
     scale = expected_net_heave_rms(rao, sea, heading, config.crane, n_points=4001)
     return Episode(sea, heading, winch, z, mru, preview, disturbance, noise, setpoint, max(scale, 1e-6))
+
+
+@lru_cache(maxsize=4)
+def _net_heave(sea: SeaState, heading: float, record_s: float, crane: CraneGeometry, rao: RaoTable,
+               entropy: int | tuple[int, ...], spawn_key: tuple[int, ...]) -> SampledSignal:
+    # Scenarios that differ only in the winch, disturbance or noise share their sea (each part
+    # has its own seed), so the leaderboard draws each record once; the cache key is the seed.
+    seed = np.random.SeedSequence(list(entropy) if isinstance(entropy, tuple) else entropy, spawn_key=spawn_key)
+    motion = simulate_vessel_motion(sea, heading, record_s, np.random.default_rng(seed), rao, RECORD_DT_S, crane)
+    return motion.net_heave
 
 
 def _conditions(config: AHCConfig, rng: np.random.Generator) -> tuple[SeaState, float, WinchParams]:

@@ -119,7 +119,6 @@ def synthesize_elevation(components: WaveComponents, dt_s: float) -> np.ndarray:
     k = np.arange(n_steps + 1)
     s = k / n_steps - 0.5
     z = 2j * np.pi * s
-    scale = float(np.sum(np.abs(c))) or 1.0
     max_jitter = float(np.max(np.abs(jitter))) if jitter.size else 0.0
 
     total = np.zeros(n_steps + 1, dtype=complex)

@@ -1,0 +1,264 @@
+"""Turn what a user names into a policy the suite can score, and say what it knows.
+
+A policy spec is one of
+
+- a baseline or the oracle by name (``pd``, ``mpc``, ``oracle`` ... see :data:`baselines.NAMES`);
+- a shipped SB3 agent by name (``ppo``, ``sac`` ... whatever ``train/agents/`` holds);
+- an SB3 zip as ``ALGO:PATH.zip`` (or a bare ``PATH.zip`` with a card beside it);
+- ``module:callable``: the callable is called with no argument and must return an object with
+  ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)``. It
+  may declare ``knowledge`` (``causal`` by default), ``env_kwargs`` (the ``AHC-v0`` interface
+  arguments it expects: ``control_dt``, ``preview_steps``, ``preview_dt``, ``command_scale``),
+  ``name``, ``observation_space``/``action_space`` (checked against the env) and
+  ``supports_batch = True`` (its ``predict`` takes a batch of observations). A callable that
+  returns a :class:`baselines.base.Controller` runs the compiled closed loop instead.
+
+Every policy has a knowledge class: ``causal`` (measurements up to now), ``preview`` (the future
+reference over ``preview_s``; a real vessel needs a motion predictor for it) or ``oracle`` (the
+whole record).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import inspect
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import baselines
+from baselines.base import KNOWLEDGE, Controller
+
+#: Env arguments that belong to a policy's interface (what it observes and how it acts); the
+#: scenario sets everything else (sea, winch, noise, disturbance, setpoint).
+INTERFACE_KWARGS = ("control_dt", "preview_steps", "preview_dt", "command_scale", "command_penalty")
+#: Width of every batched ``predict`` call: observations are padded to it, so an agent's action
+#: on one scenario never depends on which other scenarios share its batch.
+PREDICT_BATCH = 16
+
+
+@dataclass
+class Policy:
+    """A resolved policy.
+
+    Attributes
+    ----------
+    name : str
+        Leaderboard name (the baseline or agent name, or the callable's ``name``).
+    spec : str
+        What the user gave.
+    kind : str
+        ``controller`` (compiled closed loop), ``agent`` (SB3) or ``callable``.
+    knowledge : str
+        ``causal``, ``preview`` or ``oracle``.
+    control_dt, preview_s : float
+        Control period and preview horizon, s.
+    sha256 : str or None
+        Hash of the agent zip (or of the callable's source file); ``None`` for the baselines.
+    env_kwargs : dict
+        Interface arguments of the env the policy was trained for (:data:`INTERFACE_KWARGS`).
+    batched : bool
+        ``predict`` accepts a batch of observations.
+    """
+
+    name: str
+    spec: str
+    kind: str
+    obj: Any = field(repr=False)
+    knowledge: str
+    control_dt: float
+    preview_s: float = 0.0
+    sha256: str | None = None
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    batched: bool = False
+
+    @property
+    def is_controller(self) -> bool:
+        return self.kind == "controller"
+
+    def fresh(self) -> Any:
+        """The object to run (controllers' ``run`` carries no state from one run to the next)."""
+        return self.obj
+
+
+def shipped_agent_names() -> list[str]:
+    """Names of the agents shipped in ``train/agents/`` (empty until they are trained)."""
+    try:
+        from train.agent import shipped_agents
+    except ImportError:  # pragma: no cover - train is part of the package
+        return []
+    return [n for n in shipped_agents() if n.lower() not in baselines.NAMES]
+
+
+def default_policy_specs() -> list[str]:
+    """What the main job scores: every baseline, the oracle and every shipped agent."""
+    return list(baselines.NAMES) + shipped_agent_names()
+
+
+def valid_names_message() -> str:
+    agents = shipped_agent_names()
+    return (f"valid names: {', '.join(baselines.NAMES)}"
+            + (f"; shipped agents: {', '.join(agents)}" if agents else "; shipped agents: none yet")
+            + "; or ALGO:PATH.zip (ALGO one of ppo, sac, td3, a2c, ddpg) or module:callable")
+
+
+def _check_knowledge(value: Any, who: str) -> str:
+    k = str(value).lower()
+    if k not in KNOWLEDGE:
+        raise ValueError(f"{who} declares knowledge {value!r}; it must be one of {', '.join(KNOWLEDGE)}")
+    return k
+
+
+def interface_kwargs(env_kwargs: dict[str, Any] | None) -> dict[str, Any]:
+    """The interface part of an agent's training ``env_kwargs`` (the rest is the scenario's)."""
+    return {k: v for k, v in (env_kwargs or {}).items() if k in INTERFACE_KWARGS}
+
+
+def _preview_s(kwargs: dict[str, Any]) -> float:
+    return float(kwargs.get("preview_steps", 0)) * float(kwargs.get("preview_dt", 0.5))
+
+
+def _from_controller(ctrl: Controller, spec: str, name: str | None = None, sha: str | None = None) -> Policy:
+    return Policy(name=name or ctrl.name or spec, spec=spec, kind="controller", obj=ctrl,
+                  knowledge=_check_knowledge(ctrl.knowledge, f"controller {spec!r}"),
+                  control_dt=float(ctrl.control_dt), preview_s=float(getattr(ctrl, "preview_s", 0.0)), sha256=sha)
+
+
+def _load_agent(spec: str) -> Policy:
+    from train.agent import load_agent
+
+    return as_policy(load_agent(spec), spec)
+
+
+def _source_sha(obj: Any) -> str | None:
+    try:
+        path = inspect.getsourcefile(obj)
+    except TypeError:
+        return None
+    if not path or not os.path.exists(path):
+        return None
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _load_callable(spec: str) -> Policy:
+    module_name, _, attr = spec.partition(":")
+    if not module_name or not attr:
+        raise ValueError(f"policy {spec!r}: a callable is given as module:callable")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(f"policy {spec!r}: cannot import module {module_name!r} ({exc})") from None
+    target: Any = module
+    for part in attr.split("."):
+        if not hasattr(target, part):
+            raise ValueError(f"policy {spec!r}: module {module_name!r} has no attribute {attr!r}")
+        target = getattr(target, part)
+    if not callable(target):
+        raise ValueError(f"policy {spec!r}: {attr!r} is not callable")
+    try:
+        obj = target()
+    except Exception as exc:  # a user's factory failing is a usage error, not our crash
+        raise ValueError(f"policy {spec!r}: calling {attr}() failed: {type(exc).__name__}: {exc}") from None
+    return as_policy(obj, spec, name=getattr(obj, "name", None),
+                     sha256=_source_sha(target) or _source_sha(module))
+
+
+def as_policy(obj: Any, spec: str | None = None, name: str | None = None,
+              env_kwargs: dict[str, Any] | None = None, knowledge: str | None = None,
+              sha256: str | None = None) -> Policy:
+    """Wrap an object already in hand: a :class:`~baselines.base.Controller`, a loaded
+    :class:`train.agent.Agent`, or anything with ``predict`` (its ``env_kwargs``,
+    ``control_dt``, ``knowledge`` and ``supports_batch`` attributes are read when present)."""
+    from train.agent import Agent
+
+    spec = spec or str(name or getattr(obj, "name", None) or type(obj).__name__)
+    if isinstance(obj, Controller):
+        return _from_controller(obj, spec, name or getattr(obj, "name", None), sha256)
+    if not callable(getattr(obj, "predict", None)):
+        raise ValueError(f"policy {spec!r}: {type(obj).__name__} has no predict method")
+    is_agent = isinstance(obj, Agent)
+    kwargs = interface_kwargs(env_kwargs if env_kwargs is not None else getattr(obj, "env_kwargs", None))
+    if "control_dt" not in kwargs and getattr(obj, "control_dt", None):
+        kwargs["control_dt"] = float(obj.control_dt)
+    return Policy(name=str(name or getattr(obj, "name", None) or spec), spec=spec,
+                  kind="agent" if is_agent else "callable", obj=obj,
+                  knowledge=_check_knowledge(knowledge or getattr(obj, "knowledge", "causal"), f"policy {spec!r}"),
+                  control_dt=float(kwargs.get("control_dt", 0.05)), preview_s=_preview_s(kwargs),
+                  sha256=sha256 or getattr(obj, "sha256", None), env_kwargs=kwargs,
+                  batched=is_agent or bool(getattr(obj, "supports_batch", False)))
+
+
+def resolve_policy(spec: str) -> Policy:
+    """The policy ``spec`` names (see the module docstring); ``ValueError`` listing the valid
+    names when it names none."""
+    text = str(spec).strip()
+    if not text:
+        raise ValueError(f"empty policy name; {valid_names_message()}")
+    if text.lower() in baselines.NAMES:
+        return _from_controller(baselines.make(text), text.lower(), text.lower())
+    if text in shipped_agent_names():
+        return _load_agent(text)
+    head = text.split(":", 1)[0].lower()
+    from train.agent import ALGOS
+
+    if (":" in text and head in ALGOS) or text.endswith(".zip"):
+        if not os.path.exists(text.split(":", 1)[1] if head in ALGOS and ":" in text else text):
+            raise ValueError(f"policy {text!r}: no such agent file")
+        return _load_agent(text)
+    if ":" in text:
+        return _load_callable(text)
+    raise ValueError(f"unknown policy {text!r}; {valid_names_message()}")
+
+
+def env_spaces(policy: Policy, scenario: Any) -> tuple[Any, Any]:
+    """Observation and action spaces of ``AHC-v0`` in ``scenario`` with the policy's interface."""
+    from gymnasium import spaces
+
+    from ahc_env.envs.config import AHCConfig
+    from ahc_env.envs.core import observation_bounds
+
+    config = AHCConfig.from_kwargs(**{**scenario.env_kwargs, **policy.env_kwargs})
+    bound = observation_bounds(config)
+    return spaces.Box(-bound, bound, dtype=np.float32), spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+
+
+def check_policy_spaces(policy: Policy, scenario: Any) -> None:
+    """Raise ``ValueError`` saying what differs between the policy's spaces and the env's."""
+    if policy.kind == "controller":
+        return
+    obs_space, act_space = env_spaces(policy, scenario)
+    if policy.kind == "agent":
+        from train.agent import check_spaces
+
+        theirs = policy.obj.model.observation_space
+        try:
+            check_spaces(policy.obj, obs_space, act_space)
+        except ValueError as exc:
+            raise ValueError(f"{exc}{_obs_hint(theirs, obs_space, policy)}") from None
+        return
+    problems = []
+    for label, theirs, ours in (("observation", getattr(policy.obj, "observation_space", None), obs_space),
+                                ("action", getattr(policy.obj, "action_space", None), act_space)):
+        if theirs is not None and getattr(theirs, "shape", None) != ours.shape:
+            problems.append(f"{label} shape {getattr(theirs, 'shape', None)} (policy) vs {ours.shape} (env)")
+    if problems:
+        raise ValueError(f"policy {policy.name!r} does not fit this env: " + "; ".join(problems)
+                         + _obs_hint(getattr(policy.obj, "observation_space", None), obs_space, policy))
+
+
+def _obs_hint(theirs: Any, ours: Any, policy: Policy) -> str:
+    """Explain a shape difference in the env's terms (preview samples are the usual cause)."""
+    try:
+        a, b = int(theirs.shape[0]), int(ours.shape[0])
+    except (AttributeError, TypeError, IndexError):
+        return ""
+    if a == b:
+        return ""
+    steps = int(policy.env_kwargs.get("preview_steps", 0))
+    return (f" (the env has 9 measurements + {b - 9} preview samples with preview_steps={steps}; "
+            f"the policy expects {a} values, i.e. preview_steps={a - 9} if it is an AHC-v0 agent: "
+            "give it a card with the env_kwargs it was trained with)")

@@ -1,0 +1,367 @@
+"""Leaderboard ranking, the tables of a suite run, and its markdown report.
+
+Composite score
+---------------
+A policy's **composite score** is the mean, over the scenarios of the suite
+(:data:`eval.suite.SUITE`: the three sea states, disturbance, two noise levels, three offsets
+and six robustness conditions, each weighted equally), of its heave compensation (%) floored
+at 0: a policy that moves the payload more than doing nothing scores 0 in that scenario, not
+-300, so one catastrophic scenario costs at most 1/15 of the range instead of swamping the rest.
+The plain mean is shown beside it (``mean_pct``). Scores are averaged over the seeds stored
+for a scenario. Only rows at the standard conditions count (no ``--hs/--tp/--heading/
+--payload-mass`` override) and at one scored duration (the longest stored, normally 1000 s).
+A policy is ranked only if it has every scenario of the suite; others are listed with their
+partial score and no rank. Ranks are within a knowledge class (``causal``, ``preview``,
+``oracle``): a causal policy and a preview policy are not rivals. ``gap_to_oracle_pp`` is the
+oracle's composite minus the policy's, in percentage points: how far it is from the physical
+limit on the same records.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+from eval.paper import PAPER_COMPENSATION_PCT, TABLE_LABELS
+from eval.scenarios import SCENARIOS, SEA_STATE_SCENARIOS
+
+KNOWLEDGE_ORDER = ("causal", "preview", "oracle")
+#: Scenarios of the composite score (every named scenario).
+COMPOSITE_SCENARIOS = tuple(SCENARIOS)
+DISTURBANCE_NOISE = ("disturbance", "noise-low", "noise-high")
+OFFSETS = ("offset-90", "offset-135", "offset-180")
+ROBUSTNESS = ("payload-500", "payload-2000", "friction-low", "friction-high", "bulk-low", "bulk-high")
+
+#: Columns of the ranking, in order.
+RANKING_COLUMNS = ("rank", "policy", "knowledge", "preview_s", "control_dt", "composite_pct", "gap_to_oracle_pp",
+                   "mean_pct", "sea_states_pct", "robustness_pct", "worst_scenario", "worst_pct", "scenarios",
+                   "agent_sha256")
+#: Columns of the per-run leaderboard rows (JSON/CSV), in order.
+RUN_COLUMNS = ("policy", "knowledge", "preview_s", "control_dt", "scenario", "seed", "duration_s",
+               "heave_compensation_pct", "rms_uncompensated_m", "rms_compensated_m", "rms_command",
+               "saturation_fraction", "peak_payload_m", "overshoot_m", "settling_time_s", "agent_sha256",
+               "package_version", "created_utc", "scenario_version", "scenario_overrides", "sim_wall_s", "id")
+
+
+def _mean(values: Iterable[float]) -> float | None:
+    v = [x for x in values if x is not None]
+    return sum(v) / len(v) if v else None
+
+
+def standard_rows(rows: Sequence[dict[str, Any]], duration_s: float | None = None,
+                  overrides: bool = False) -> tuple[list[dict[str, Any]], float | None]:
+    """Rows at the standard conditions (or any, with ``overrides``) and one duration (the
+    longest stored by default)."""
+    std = [r for r in rows if overrides or not r.get("scenario_overrides")]
+    if not std:
+        return [], duration_s
+    if duration_s is None:
+        duration_s = max(float(r["duration_s"]) for r in std)
+    return [r for r in std if abs(float(r["duration_s"]) - duration_s) < 1e-9], duration_s
+
+
+def per_scenario(rows: Sequence[dict[str, Any]], key: str = "heave_compensation_pct") -> dict[str, dict[str, float]]:
+    """policy -> scenario -> ``key`` averaged over seeds."""
+    acc: dict[str, dict[str, list[float]]] = {}
+    for r in rows:
+        if r.get(key) is None:
+            continue
+        acc.setdefault(r["policy"], {}).setdefault(r["scenario"], []).append(float(r[key]))
+    return {p: {s: sum(v) / len(v) for s, v in d.items()} for p, d in acc.items()}
+
+
+def ranking(rows: Sequence[dict[str, Any]], scenarios: Sequence[str] = COMPOSITE_SCENARIOS,
+            duration_s: float | None = None, overrides: bool = False) -> list[dict[str, Any]]:
+    """The leaderboard: one row per policy with its composite score, ranked within its class.
+
+    ``overrides`` counts rows run with condition overrides too (a suite run with ``--hs``...).
+    """
+    std, duration_s = standard_rows(rows, duration_s, overrides)
+    table = per_scenario(std)
+    meta: dict[str, dict[str, Any]] = {}
+    for r in std:
+        meta[r["policy"]] = r  # the latest row describes the policy
+    suite = list(scenarios)
+    out = []
+    for policy, scores in table.items():
+        have = [s for s in suite if s in scores]
+        if not have:
+            continue
+        worst = min(have, key=lambda s: scores[s])
+        m = meta[policy]
+        out.append({
+            "rank": None, "policy": policy, "knowledge": m["knowledge"], "preview_s": m["preview_s"],
+            "control_dt": m["control_dt"], "composite_pct": _mean(max(0.0, scores[s]) for s in have),
+            "gap_to_oracle_pp": None, "mean_pct": _mean(scores[s] for s in have),
+            "sea_states_pct": _mean(scores[s] for s in have if base_name(s) in SEA_STATE_SCENARIOS),
+            "robustness_pct": _mean(scores[s] for s in have if base_name(s) not in SEA_STATE_SCENARIOS),
+            "worst_scenario": worst, "worst_pct": scores[worst],
+            "scenarios": f"{len(have)}/{len(suite)}", "complete": len(have) == len(suite),
+            "agent_sha256": (m.get("agent_sha256") or "")[:12] or None, "duration_s": duration_s,
+        })
+    oracle = [r for r in out if r["knowledge"] == "oracle" and r["complete"]]
+    limit = max((r["composite_pct"] for r in oracle), default=None)
+    for r in out:
+        if limit is not None and r["complete"]:
+            r["gap_to_oracle_pp"] = limit - r["composite_pct"]
+    out.sort(key=lambda r: (KNOWLEDGE_ORDER.index(r["knowledge"]) if r["knowledge"] in KNOWLEDGE_ORDER else 9,
+                            not r["complete"], -r["composite_pct"]))
+    counters: dict[str, int] = {}
+    for r in out:
+        if r["complete"]:
+            counters[r["knowledge"]] = counters.get(r["knowledge"], 0) + 1
+            r["rank"] = counters[r["knowledge"]]
+    return out
+
+
+def headline(rank_rows: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]] | None = None,
+             overrides: bool = False) -> str:
+    """The best causal policy against the best preview one, the limit, and (given the run
+    ``rows``) how the best causal agent fares against the paper's preview MPC scenario by scenario."""
+    import baselines
+
+    best = {}
+    for r in rank_rows:
+        if r["complete"] and r["knowledge"] not in best:
+            best[r["knowledge"]] = r
+    parts = []
+    c, p, o = best.get("causal"), best.get("preview"), best.get("oracle")
+    if c and p:
+        verb = "beats" if c["composite_pct"] > p["composite_pct"] else "trails"
+        parts.append(f"Best causal policy {c['policy']} ({c['composite_pct']:.2f}%) {verb} the best preview "
+                     f"policy {p['policy']} ({p['composite_pct']:.2f}%, {p['preview_s']:g} s preview).")
+    elif c:
+        parts.append(f"Best causal policy: {c['policy']} ({c['composite_pct']:.2f}%).")
+    agent = next((r for r in rank_rows if r["complete"] and r["knowledge"] == "causal"
+                  and r["policy"] not in baselines.NAMES), None)
+    mpc = next((r for r in rank_rows if r["complete"] and r["policy"] == "mpc"), None)
+    if agent and mpc and rows is not None:
+        table = per_scenario(standard_rows(rows, agent.get("duration_s"), overrides)[0])
+        a, m = table.get(agent["policy"], {}), table.get("mpc", {})
+        common = [sc for sc in a if sc in m]
+        wins = sum(a[sc] > m[sc] for sc in common)
+        parts.append(f"Causal agent {agent['policy']} ({agent['composite_pct']:.2f}%) against the paper's preview "
+                     f"MPC ({mpc['composite_pct']:.2f}%, {mpc['preview_s']:g} s preview): better in {wins} of "
+                     f"{len(common)} scenarios.")
+    if o:
+        parts.append(f"Physical limit (oracle): {o['composite_pct']:.2f}%.")
+    return " ".join(parts)
+
+
+# --------------------------------------------------------------------------- suite tables
+
+
+def _label(policy: str) -> str:
+    return TABLE_LABELS.get(policy, policy)
+
+
+def base_name(scenario: str) -> str:
+    """The named scenario a row is of (``moderate+custom`` -> ``moderate``)."""
+    return str(scenario).split("+", 1)[0]
+
+
+def sea_state_rows(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Tables 4-6: every policy on the three sea states, the paper's figure beside ours."""
+    out = []
+    for sea in SEA_STATE_SCENARIOS:
+        for r in rows:
+            if base_name(r["scenario"]) != sea:
+                continue
+            custom = r["scenario"] != sea
+            paper = None if custom else PAPER_COMPENSATION_PCT.get(sea, {}).get(_label(r["policy"]))
+            out.append({"sea_state": sea, "policy": r["policy"], "knowledge": r["knowledge"],
+                        "rms_uncompensated_m": r["rms_uncompensated_m"], "rms_compensated_m": r["rms_compensated_m"],
+                        "heave_compensation_pct": r["heave_compensation_pct"], "paper_pct": paper,
+                        "saturation_fraction": r["saturation_fraction"], "rms_command": r["rms_command"]})
+    return out
+
+
+def scenario_matrix(rows: Sequence[dict[str, Any]], scenarios: Sequence[str], key: str = "heave_compensation_pct",
+                    extra: Sequence[tuple[str, str]] = ()) -> list[dict[str, Any]]:
+    """One row per policy, one column per scenario (``key``), plus ``(scenario, metric)`` extras."""
+    out: dict[str, dict[str, Any]] = {}
+    for r in rows:
+        name = base_name(r["scenario"])
+        if name not in scenarios:
+            continue
+        row = out.setdefault(r["policy"], {"policy": r["policy"], "knowledge": r["knowledge"]})
+        row[name] = r.get(key)
+        for sc, metric in extra:
+            if name == sc:
+                row[f"{sc} {metric}"] = r.get(metric)
+    return list(out.values())
+
+
+def offset_rows(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Offset tracking (Fig. 13): compensation of the tracking error, overshoot, settling."""
+    out = []
+    for r in rows:
+        if base_name(r["scenario"]) in OFFSETS:
+            out.append({"policy": r["policy"], "scenario": r["scenario"],
+                        "heave_compensation_pct": r["heave_compensation_pct"], "overshoot_m": r["overshoot_m"],
+                        "settling_time_s": r["settling_time_s"], "peak_payload_m": r["peak_payload_m"]})
+    return out
+
+
+# --------------------------------------------------------------------------- formatting
+
+
+def fmt_value(value: Any, column: str = "") -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "-"
+        if column.endswith("_pct") or column.endswith("_pp") or column in SCENARIOS:
+            return f"{value:.2f}"
+        if column.endswith("_s") and abs(value) >= 1:
+            return f"{value:.1f}"
+        return f"{value:.4g}" if abs(value) < 1 else f"{value:.2f}"
+    if isinstance(value, dict):
+        return json.dumps(value, sort_keys=True) if value else "-"
+    return str(value)
+
+
+def to_json(rows: Sequence[dict[str, Any]]) -> str:
+    return json.dumps(list(rows), indent=2, default=_json_default)
+
+
+def _json_default(value: Any) -> Any:
+    if hasattr(value, "item"):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def to_csv(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> str:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    for r in rows:
+        writer.writerow(["" if r.get(c) is None else
+                         (json.dumps(r[c], sort_keys=True) if isinstance(r.get(c), dict) else r.get(c))
+                         for c in columns])
+    return buf.getvalue()
+
+
+def to_markdown(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> str:
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    for r in rows:
+        lines.append("| " + " | ".join(fmt_value(r.get(c), c).replace("|", "\\|") for c in columns) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def rich_table(rows: Sequence[dict[str, Any]], columns: Sequence[str], title: str = "") -> Any:
+    from rich.table import Table
+
+    left = {"sea_state", "controller", "policy", "scenario", "knowledge", "worst_scenario", "agent_sha256"}
+    table = Table(title=title or None)
+    for c in columns:
+        table.add_column(c, justify="left" if c in left else "right")
+    for r in rows:
+        table.add_row(*(fmt_value(r.get(c), c) for c in columns))
+    return table
+
+
+def format_rows(rows: Sequence[dict[str, Any]], fmt: str, columns: Sequence[str]) -> str:
+    """``rows`` as ``json`` (all keys), ``csv`` or ``markdown`` (``columns``)."""
+    if fmt == "json":
+        return to_json(rows)
+    if fmt == "csv":
+        return to_csv(rows, columns)
+    if fmt == "markdown":
+        return to_markdown(rows, columns)
+    raise ValueError(f"unknown format {fmt!r}")
+
+
+# --------------------------------------------------------------------------- the report
+
+
+SEA_COLUMNS = ("sea_state", "policy", "knowledge", "rms_uncompensated_m", "rms_compensated_m",
+               "heave_compensation_pct", "paper_pct", "saturation_fraction")
+OFFSET_COLUMNS = ("policy", "scenario", "heave_compensation_pct", "overshoot_m", "settling_time_s")
+
+
+def suite_tables(rows: Sequence[dict[str, Any]], scenarios: Sequence[str] | None = None
+                 ) -> list[tuple[str, list[dict[str, Any]], Sequence[str]]]:
+    """(title, rows, columns) of every table of a suite run, in report order; the ranking is
+    over ``scenarios`` (default: the whole suite)."""
+    tables = []
+    chosen = list(scenarios or COMPOSITE_SCENARIOS)
+    rank = ranking(rows, chosen, overrides=True)
+    what = "the suite" if set(chosen) == set(COMPOSITE_SCENARIOS) else f"{len(chosen)} scenarios"
+    tables.append((f"Leaderboard (composite = mean over {what} of heave compensation % floored at 0, "
+                   "ranked within class)",
+                   rank, RANKING_COLUMNS[:-1]))
+    for sea in SEA_STATE_SCENARIOS:
+        sub = [r for r in sea_state_rows(rows) if r["sea_state"] == sea]
+        if sub:
+            n = {"slight": 4, "moderate": 5, "rough": 6}[sea]
+            tables.append((f"Table {n}: {sea} sea (heave compensation %, paper's beside ours)", sub, SEA_COLUMNS))
+    present = {base_name(r["scenario"]) for r in rows}
+    for title, names, extra in (
+            ("Disturbance and sensor noise (heave compensation %)", DISTURBANCE_NOISE,
+             [("noise-high", "saturation_fraction")]),
+            ("Robustness: payload mass, friction, bulk modulus (heave compensation %)", ROBUSTNESS, [])):
+        cols = [s for s in names if s in present]
+        if cols:
+            matrix = scenario_matrix(rows, cols, extra=[e for e in extra if e[0] in present])
+            tables.append((title, matrix, ["policy", "knowledge", *cols,
+                                           *[f"{sc} {m}" for sc, m in extra if sc in present]]))
+    offs = offset_rows(rows)
+    if offs:
+        tables.append(("Offset tracking, 1 m step on at 300 s and off at 600 s (Fig. 13)", offs, OFFSET_COLUMNS))
+    return tables
+
+
+def markdown_report(suite: Any, figures: Sequence[str] = (), db_path: str | None = None,
+                    total_wall_s: float | None = None) -> str:
+    """The markdown report of a :class:`eval.suite.SuiteResult`."""
+    import ahc_env
+
+    rows = suite.rows()
+    first = suite.records[0].prepared if suite.records else None
+    lines = ["# ahc-eval report", ""]
+    lines.append(f"- suite id `{suite.suite_id}`, ahc-gym {ahc_env.__version__}")
+    if first is not None:
+        lines.append(f"- evaluation seed {first.seed}, scored {first.window[0]:g}-{first.window[1]:g} s "
+                     f"({first.scored_s:g} s) at the 1 ms plant step"
+                     + (f", overrides {json.dumps(first.overrides, sort_keys=True)}" if first.overrides else ""))
+    lines.append(f"- {len(suite.policies)} policies x {len(suite.scenarios)} scenarios = {len(rows)} runs; "
+                 f"suite wall time {suite.wall_s:.1f} s (signals {suite.prepare_s:.1f} s)"
+                 + (f", with figures {total_wall_s:.1f} s" if total_wall_s else ""))
+    if db_path:
+        lines.append(f"- results stored in `{db_path}` (`ahc-eval leaderboard --db {db_path}`)")
+    lines += ["", "Knowledge classes: **causal** (measurements up to now), **preview** (the future reference "
+              "over `preview_s`, which a real vessel needs a motion predictor for), **oracle** (the whole record: "
+              "the physical limit). Ranks are within a class.", ""]
+    names = [sc.name for sc in suite.scenarios]
+    rank = ranking(rows, names, overrides=True)
+    head = headline(rank, rows, overrides=True)
+    if head:
+        lines += [f"**{head}**", ""]
+    lines += ["Composite score: the mean over the scenarios run (each weighted equally; the leaderboard "
+              "ranks only policies with all 15) of the heave compensation (%) floored at 0, so a scenario a "
+              "policy makes worse than doing nothing counts 0; `mean_pct` is the plain mean. In the offset "
+              "scenarios the compensated motion is the payload's deviation from the commanded position. "
+              "`gap_to_oracle_pp`: the oracle's composite minus the policy's.", ""]
+    for title, trows, cols in suite_tables(rows, names):
+        lines += [f"## {title}", "", to_markdown(trows, cols)]
+    lines += ["Offset metrics: overshoot is how far the payload goes past the new commanded position in the "
+              "step's direction within 100 s of the step (worst of the on and off steps); settling time is "
+              "from the step to the last instant the payload is more than 5 % of the step (0.05 m) from "
+              "it; `-` means it had not settled (residual wave motion over 5 cm counts).", ""]
+    lines += ["## Policies", ""]
+    prow = [{"policy": p.name, "spec": p.spec, "kind": p.kind, "knowledge": p.knowledge, "control_dt": p.control_dt,
+             "preview_s": p.preview_s, "sha256": (p.sha256 or "")[:16] or None} for p in suite.policies]
+    lines += [to_markdown(prow, ["policy", "spec", "kind", "knowledge", "control_dt", "preview_s", "sha256"])]
+    if figures:
+        lines += ["## Figures", ""]
+        for f in figures:
+            lines += [f"![{f}]({f})", ""]
+    return "\n".join(lines)
