@@ -226,6 +226,18 @@ def test_domain_randomisation_varies_conditions_per_reset():
     assert len(seen) == 4
 
 
+def test_randomised_setpoint_steps():
+    env = AHCEnv(randomize={"setpoint_m": (-1.0, 1.0)}, **SHORT)
+    env.reset(seed=0)
+    steps = []
+    for _ in range(12):
+        env.reset()
+        sp = env.episode.setpoint
+        steps.append(float(np.max(np.abs(sp))))
+        assert np.all((sp == 0) | (sp == sp[np.argmax(np.abs(sp))]))  # one step of one height
+    assert 0.0 in steps and any(0 < h <= 1.0 for h in steps)
+
+
 def test_disturbance_and_noise_options_change_the_right_signals():
     base = AHCEnv(sim_dt=0.01, **SHORT)
     noisy = AHCEnv(noise="high", sim_dt=0.01, **SHORT)

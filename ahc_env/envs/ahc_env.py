@@ -98,7 +98,9 @@ class AHCEnv(gym.Env):
     - ``command_scale``: ``u_p`` per unit action (5). ``command_penalty``: reward weight (1e-3).
     - ``preview_steps``, ``preview_dt``: future net-heave samples in the observation (0, 0.5 s).
     - ``randomize``: per-reset uniform ranges, keys ``hs_m``, ``tp_s``, ``heading_deg``,
-      ``payload_mass_kg``, e.g. ``{"hs_m": (1.5, 5.9), "tp_s": (6, 12)}``.
+      ``payload_mass_kg``, e.g. ``{"hs_m": (1.5, 5.9), "tp_s": (6, 12)}``, and ``setpoint_m``:
+      half the episodes then get one payload offset step of a height drawn from the range, on
+      at a random time in the first half and held for 1/8 to 1/2 of the episode.
     - ``rope_travel_m``: drum travel before the fault termination (10 m).
     - ``setpoint_step``: ``(t_on_s, t_off_s, height_m)``, a payload offset commanded over
       ``[t_on, t_off)`` (the study's offset tracking, Fig. 13); ``None`` by default.

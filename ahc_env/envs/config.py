@@ -15,7 +15,7 @@ from ahc_env.sea.spectra import SEA_STATES, SeaState, sea_state_from
 from ahc_env.vessel.motion import CraneGeometry
 
 #: Keys a domain-randomisation mapping may hold, each a ``(low, high)`` range drawn uniformly.
-RANDOMIZE_KEYS = ("hs_m", "tp_s", "heading_deg", "payload_mass_kg")
+RANDOMIZE_KEYS = ("hs_m", "tp_s", "heading_deg", "payload_mass_kg", "setpoint_m")
 #: Plant step when a disturbance or sensor noise is on (they are held over it), s.
 NOISY_SIM_DT = 0.01
 #: Step of the wave record the env draws its signals from (the study's 0.1 s).
@@ -175,7 +175,7 @@ def _validate_randomize(randomize: Mapping[str, tuple[float, float]]) -> dict[st
             raise ValueError(f"randomize[{key!r}] must be a (low, high) pair, got {bounds!r}") from None
         if low > high:
             raise ValueError(f"randomize[{key!r}] must have low <= high, got {bounds!r}")
-        if key != "heading_deg" and low <= 0:
+        if key not in ("heading_deg", "setpoint_m") and low <= 0:
             raise ValueError(f"randomize[{key!r}] must be > 0, got {bounds!r}")
         out[key] = (low, high)
     return out

@@ -69,7 +69,7 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence, rao: RaoTable 
     """Draw one episode's conditions and signals from ``seed``."""
     rao = rao or kcs_rao()
     conditions_ss, waves_ss, disturbance_ss, noise_ss = seed.spawn(4)
-    sea, heading, winch = _conditions(config, np.random.default_rng(conditions_ss))
+    sea, heading, winch, setpoint_step = _conditions(config, np.random.default_rng(conditions_ss))
 
     entropy = waves_ss.entropy
     z = _net_heave(sea, heading, config.record_s, config.crane, rao,
@@ -90,8 +90,8 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence, rao: RaoTable 
     else:
         noise = config.noise.sample(n_plant * config.sim_dt, config.sim_dt, np.random.default_rng(noise_ss))
     setpoint = np.zeros(n_plant + 1)
-    if config.setpoint_step is not None:
-        t_on, t_off, height = config.setpoint_step
+    if setpoint_step is not None:
+        t_on, t_off, height = setpoint_step
         t_plant = np.arange(n_plant + 1) * config.sim_dt
         setpoint[(t_plant >= t_on - 1e-9) & (t_plant < t_off - 1e-9)] = height
     scale = expected_net_heave_rms(rao, sea, heading, config.crane, n_points=4001)
@@ -108,12 +108,14 @@ def _net_heave(sea: SeaState, heading: float, record_s: float, crane: CraneGeome
     return motion.net_heave
 
 
-def _conditions(config: AHCConfig, rng: np.random.Generator) -> tuple[SeaState, float, WinchParams]:
+def _conditions(config: AHCConfig, rng: np.random.Generator
+                ) -> tuple[SeaState, float, WinchParams, tuple[float, float, float] | None]:
     sea, heading, winch = config.sea_state, config.heading_deg, config.winch
     spec = config.randomize or {}
     # Draw every key in a fixed order whether or not it is randomised, so adding one range
     # does not shift the others' draws.
-    draws = {key: rng.uniform() for key in ("hs_m", "tp_s", "heading_deg", "payload_mass_kg")}
+    draws = {key: rng.uniform() for key in ("hs_m", "tp_s", "heading_deg", "payload_mass_kg", "setpoint_m")}
+    step_draws = rng.uniform(size=3)
 
     def pick(key: str, default: float) -> float:
         if key not in spec:
@@ -128,4 +130,10 @@ def _conditions(config: AHCConfig, rng: np.random.Generator) -> tuple[SeaState, 
     mass = pick("payload_mass_kg", winch.payload_mass_kg)
     if mass != winch.payload_mass_kg:
         winch = winch.with_overrides(payload_mass_kg=mass)
-    return sea, heading, winch
+    step = config.setpoint_step
+    if "setpoint_m" in spec and step_draws[0] < 0.5:
+        # Half the episodes get one payload offset step: on in the first half, held for an
+        # eighth to a half of the episode.
+        t_on = step_draws[1] * 0.5 * config.episode_s
+        step = (t_on, t_on + (0.125 + 0.375 * step_draws[2]) * config.episode_s, pick("setpoint_m", 0.0))
+    return sea, heading, winch, step
