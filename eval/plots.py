@@ -157,10 +157,39 @@ def write_figures(suite: Any, out_dir: str | os.PathLike[str]) -> list[str]:
     _psd_figure(suite, "noise-high", policies, "PSD of compensated motion, high encoder noise (Fig. 17)",
                 out, "fig17_psd_noise_high.png", written, band=(3.14, 50.0))
 
+    if any(p.name == "pd" for p in suite.policies):
+        pd_loop_figure(out / "fig8_pd_loop.png")
+        written.append("fig8_pd_loop.png")
+
     rank = ranking(suite.rows(), [sc.name for sc in suite.scenarios], overrides=True)
     if rank:
         written.append(leaderboard_chart(rank, out / "leaderboard.png"))
     return written
+
+
+def pd_loop_figure(path: str | os.PathLike[str]) -> str:
+    """Fig. 8 analogue: |S| and |T| of the paper's PD loop, with its margins (python-control)."""
+    from baselines.pd import loop_analysis, pd_transfer_function, plant_transfer_function
+
+    plt = _plt()
+    loop = pd_transfer_function() * plant_transfer_function()
+    w = np.logspace(-2, 3, 800)
+    ell = loop(1j * w)
+    sens, comp = 1 / (1 + ell), ell / (1 + ell)
+    la = loop_analysis()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.loglog(w, np.abs(sens), label="|S|")
+    ax.loglog(w, np.abs(comp), label="|T|")
+    ax.axvline(la.crossover_rad_s, color="0.6", ls="--", lw=0.8)
+    ax.set_title(f"PD loop (Fig. 8): crossover {la.crossover_rad_s:.2f} rad/s, GM {la.gain_margin:.2f}, "
+                 f"PM {la.phase_margin_deg:.1f} deg", fontsize=9)
+    ax.set_xlabel("omega, rad/s")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return str(path)
 
 
 def leaderboard_chart(rank_rows: Sequence[dict[str, Any]], path: str | os.PathLike[str]) -> str:
