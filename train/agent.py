@@ -134,7 +134,10 @@ def load_agent(spec: str | os.PathLike[str], algo: str | None = None) -> Agent:
     clip = np.inf
     if norm:
         mean = np.asarray(norm["mean"], dtype=np.float64)
-        scale = np.sqrt(np.asarray(norm["var"], dtype=np.float64) + float(norm.get("epsilon", 1e-8)))
+        var = np.asarray(norm["var"], dtype=np.float64)
+        # A component constant in training (the setpoint, when no offset was trained) was always
+        # 0 after normalisation; unit scale keeps it finite instead of a clipped +-clip when it moves.
+        scale = np.where(var > 1e-10, np.sqrt(var + float(norm.get("epsilon", 1e-8))), 1.0)
         clip = float(norm.get("clip", np.inf))
     return Agent(name=card.get("name", path.stem), algo=algo, model=model,
                  knowledge=card.get("knowledge", "causal"), env_kwargs=dict(card.get("env_kwargs", {})),

@@ -1,0 +1,172 @@
+"""ahc-train: the CLI, zoo-format configs, the shipped agents, bad input (fast: no long training)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from train.agent import load_agent, shipped_agents
+from train.config import HYPERPARAMS_DIR, load_hyperparams, read_yaml
+from train.train import VALIDATION_SEED, check_model_spaces, train
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ("ppo", "sac")
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    import torch
+
+    torch.set_num_threads(1)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_cli_trains_a_loadable_agent(algo, tmp_path):
+    from train.cli import main
+
+    # A tiny rollout for PPO so a few hundred steps still include an update.
+    cfg = read_yaml(HYPERPARAMS_DIR / f"{algo}.yml")
+    entry = cfg["AHC-v0"]
+    if algo == "ppo":
+        entry.update(n_envs=2, n_steps=64, batch_size=64, n_epochs=1)
+    else:
+        entry.update(n_envs=2, learning_starts=100, batch_size=32)
+    import yaml
+
+    conf = tmp_path / f"{algo}.yml"
+    conf.write_text(yaml.safe_dump(cfg))
+    rc = main(["--algo", algo, "--config", str(conf), "--timesteps", "300", "--out", str(tmp_path), "--seed", "3",
+               "--eval-freq", "200", "--eval-seeds", "1", "--eval-scored-s", "5", "--plot", "--quiet"])
+    assert rc == 0
+    zip_path = tmp_path / f"{algo}.zip"
+    card = json.loads(zip_path.with_suffix(".json").read_text())
+    assert card["algo"] == algo and card["env_id"] == "AHC-v0" and card["knowledge"] == "causal"
+    assert card["env_kwargs"]["control_dt"] == 0.05 and "randomize" in card["training"]["env_kwargs"]
+    assert card["training"]["timesteps"] >= 300 and card["training"]["seed"] == 3
+    assert len(card["obs_normalization"]["mean"]) == 9
+    assert (tmp_path / f"{algo}_curve.csv").read_text().startswith("timesteps,wall_s,slight,moderate,rough,mean")
+    assert (tmp_path / f"{algo}_curve.png").exists() and (tmp_path / f"{algo}_best.zip").exists()
+    agent = load_agent(zip_path)
+    action, _ = agent.predict(np.zeros(9, dtype=np.float32))
+    assert action.shape == (1,) and np.all(np.abs(action) <= 1)
+    # Resume continues from the checkpoint's step count.
+    rc = main(["--algo", algo, "--config", str(conf), "--timesteps", "400", "--out", str(tmp_path / "r"),
+               "--resume", str(zip_path), "--eval-seeds", "1", "--eval-scored-s", "5", "--quiet"])
+    assert rc == 0
+    resumed = json.loads((tmp_path / "r" / f"{algo}.json").read_text())
+    assert resumed["training"]["timesteps"] >= 400 and resumed["training"]["resumed_from"]["timesteps"] >= 300
+
+
+def test_seeds_reproducible(tmp_path):
+    a = train("ppo", timesteps=128, seed=5, n_envs=2, out=tmp_path / "a", eval_seeds=1, eval_scored_s=2,
+              overrides={"n_steps": 64, "batch_size": 64, "n_epochs": 1}, verbose=0)
+    b = train("ppo", timesteps=128, seed=5, n_envs=2, out=tmp_path / "b", eval_seeds=1, eval_scored_s=2,
+              overrides={"n_steps": 64, "batch_size": 64, "n_epochs": 1}, verbose=0)
+    obs = np.linspace(-1, 1, 9).astype(np.float32)
+    assert np.array_equal(load_agent(a).predict(obs)[0], load_agent(b).predict(obs)[0])
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_agent_runs_a_short_episode(name):
+    from eval.harness import run
+    from eval.scenarios import get_scenario
+
+    assert name in shipped_agents(), f"shipped agent {name!r} missing from train/agents/"
+    agent = load_agent(name)
+    assert agent.knowledge == "causal" and agent.preview_s == 0.0 and agent.control_dt > 0
+    assert len(agent.sha256) == 64
+    result = run(agent, get_scenario("moderate"), seed=0, scored_s=20.0, name=name, agent_kwargs=agent.env_kwargs)
+    assert np.isfinite(result.score.heave_compensation_pct)
+    assert result.score.heave_compensation_pct > 50.0
+
+
+def test_shipped_cards_are_complete():
+    for name, path in shipped_agents().items():
+        card = json.loads(path.with_suffix(".json").read_text())
+        assert card["training"]["command"].startswith("ahc-train"), name
+        assert card["training"]["timesteps"] > 0 and card["training"]["wall_s"] > 0, name
+        assert path.stat().st_size < 1_500_000, f"{name}.zip is {path.stat().st_size} bytes"
+        assert path.with_name(f"{name}_curve.png").exists(), name
+
+
+def test_unknown_algorithm_is_named(tmp_path):
+    with pytest.raises(ValueError, match="unknown algorithm 'dqn'"):
+        train("dqn", timesteps=10, out=tmp_path)
+    from train.cli import main
+
+    assert main(["--algo", "dqn", "--out", str(tmp_path)]) == 2
+
+
+def test_unknown_config_key_is_named(tmp_path):
+    conf = tmp_path / "bad.yml"
+    conf.write_text("AHC-v0:\n  n_envs: 2\n  learning_rat: 0.001\n")
+    with pytest.raises(ValueError, match="learning_rat"):
+        load_hyperparams("sac", conf)
+    conf.write_text("AHC-v0:\n  env_kwargs: {sea_stat: moderate}\n")
+    with pytest.raises(ValueError, match="sea_stat"):
+        load_hyperparams("sac", conf)
+    conf.write_text("CartPole-v1:\n  n_envs: 2\n")
+    with pytest.raises(ValueError, match="no entry for 'AHC-v0'"):
+        load_hyperparams("ppo", conf)
+
+
+def test_checkpoint_with_other_spaces_is_refused(tmp_path):
+    import gymnasium as gym
+    from stable_baselines3 import SAC
+
+    import ahc_env  # noqa: F401
+
+    other = SAC("MlpPolicy", gym.make("AHC-v0", preview_steps=3), learning_starts=10, buffer_size=100, device="cpu")
+    other.save(tmp_path / "preview.zip")
+    with pytest.raises(ValueError, match=r"observation space shape \(12,\) \(checkpoint\) vs \(9,\)"):
+        train("sac", timesteps=10, out=tmp_path / "o", resume=tmp_path / "preview.zip", verbose=0)
+    with pytest.raises(ValueError, match="observation"):
+        check_model_spaces(other, gym.make("AHC-v0").observation_space, other.action_space, "x")
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_zoo_format_parses(algo):
+    data = read_yaml(HYPERPARAMS_DIR / f"{algo}.yml")
+    assert set(data) == {"AHC-v0"}
+    entry = data["AHC-v0"]
+    for key in ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs"):
+        assert key in entry
+    cfg = load_hyperparams(algo)
+    assert cfg.normalize == {"norm_obs": True, "norm_reward": False}
+    assert cfg.env_kwargs["randomize"]["hs_m"] == [1.5, 5.9]
+    assert cfg.algo_kwargs["policy_kwargs"]["net_arch"]
+
+
+def test_validation_seeds_are_not_evaluation_seeds():
+    """Validation episodes come from the env's own reset seeding, never EVAL_ENTROPY."""
+    import gymnasium as gym
+
+    import ahc_env  # noqa: F401
+    from eval.scenarios import get_scenario
+
+    env = gym.make("AHC-v0", episode_s=70.0)
+    env.reset(seed=VALIDATION_SEED)
+    z_val = env.unwrapped.episode.mru[:100, 0]
+    sc = get_scenario("moderate")
+    z_eval = sc.episode(0, 10.0).mru[:100, 0]
+    assert not np.allclose(z_val, z_eval)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("rl_zoo3") is None,
+                    reason="rl_zoo3 is not installed (pip install rl_zoo3) - the outside-client smoke test needs it")
+@pytest.mark.parametrize("algo", ["sac"])
+def test_rl_zoo3_trains_on_ahc(algo, tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", "AHC-v0", "--gym-packages", "ahc_env",
+           "-conf", str(HYPERPARAMS_DIR / f"{algo}.yml"), "-n", "200", "-f", str(tmp_path), "--eval-freq", "-1",
+           "--seed", "1", "--vec-env", "dummy", "-params", "n_envs:1", "learning_starts:50", "batch_size:32"]
+    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert list(tmp_path.rglob("AHC-v0.zip")), proc.stdout[-2000:]

@@ -1,0 +1,189 @@
+"""Hyperparameter files in rl-baselines3-zoo's format, keyed by env id.
+
+``train/hyperparams/ALGO.yml`` holds ``AHC-v0: {n_envs, n_timesteps, policy, normalize,
+env_kwargs, env_wrapper, <algorithm arguments>...}``, exactly as ``rl_zoo3.train -conf`` reads
+it. :func:`load_hyperparams` parses one entry the way the zoo does (schedules ``lin_X``,
+``policy_kwargs`` strings, ``normalize`` as bool, string or mapping) and rejects any key that is
+neither a zoo key nor an argument of the algorithm, naming it.
+"""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from train.agent import ALGOS, _algo_class
+
+#: Where the shipped hyperparameter files live.
+HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+ENV_ID = "AHC-v0"
+#: Zoo keys ahc-train understands (beyond the algorithm's own arguments).
+ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "env_wrapper", "noise_type", "noise_std")
+#: Zoo keys that are valid for rl_zoo3 but that ahc-train does not implement.
+UNSUPPORTED_ZOO_KEYS = ("frame_stack", "callback", "vec_env_wrapper", "monitor_kwargs", "replay_buffer_class",
+                        "replay_buffer_kwargs", "normalize_kwargs")
+#: Arguments of the algorithm that ahc-train sets itself.
+RESERVED = ("env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_model")
+
+
+@dataclass
+class TrainConfig:
+    """One parsed hyperparameter entry."""
+
+    algo: str
+    source: str
+    n_envs: int = 1
+    n_timesteps: int = 100_000
+    policy: str = "MlpPolicy"
+    normalize: dict[str, Any] | None = None
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    env_wrapper: str | None = None
+    algo_kwargs: dict[str, Any] = field(default_factory=dict)
+    raw: dict[str, Any] = field(default_factory=dict)
+
+
+def _yaml():
+    try:
+        import yaml
+    except ImportError:  # pragma: no cover - exercised only without PyYAML
+        raise ImportError("ahc-train reads YAML hyperparameter files: pip install pyyaml") from None
+    return yaml
+
+
+def read_yaml(path: str | Path) -> dict[str, Any]:
+    """The whole file as a mapping (ValueError if it is not one)."""
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"config file {path} does not exist")
+    try:
+        data = _yaml().safe_load(path.read_text())
+    except Exception as exc:  # yaml.YAMLError and friends
+        raise ValueError(f"config file {path} is not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"config file {path} must map env ids to hyperparameters, got {type(data).__name__}")
+    return data
+
+
+def _eval_python(text: str, key: str, source: str) -> Any:
+    import torch.nn as nn
+
+    try:
+        return eval(text, {"__builtins__": {"__import__": __import__}},
+                    {"dict": dict, "list": list, "tuple": tuple, "nn": nn, "True": True, "False": False, "None": None})
+    except Exception as exc:
+        raise ValueError(f"{source}: {key} {text!r} is not a valid expression: {exc}") from None
+
+
+def _schedule(value: Any, key: str, source: str):
+    from stable_baselines3.common.utils import LinearSchedule
+
+    if isinstance(value, str):
+        kind, _, initial = value.partition("_")
+        if kind != "lin":
+            raise ValueError(f"{source}: {key} must be a number or 'lin_<initial>', got {value!r}")
+        try:
+            return LinearSchedule(float(initial), 0.0, 1.0)
+        except ValueError:
+            raise ValueError(f"{source}: {key} must be a number or 'lin_<initial>', got {value!r}") from None
+    return value
+
+
+def parse_entry(algo: str, entry: dict[str, Any], source: str) -> TrainConfig:
+    """Validate and parse one env's hyperparameters for ``algo``."""
+    cls = _algo_class(algo)  # ValueError for an unknown algorithm
+    if not isinstance(entry, dict):
+        raise ValueError(f"{source}: the {ENV_ID} entry must be a mapping, got {type(entry).__name__}")
+    params = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", *RESERVED}
+    unknown = sorted(k for k in entry if k not in ZOO_KEYS and k not in params and k not in UNSUPPORTED_ZOO_KEYS)
+    if unknown:
+        raise ValueError(f"{source}: unknown key(s) {unknown} for {algo}; valid keys: zoo keys {list(ZOO_KEYS)} "
+                         f"and the arguments of {cls.__name__}: {sorted(params)}")
+    unsupported = sorted(k for k in entry if k in UNSUPPORTED_ZOO_KEYS)
+    if unsupported:
+        raise ValueError(f"{source}: zoo key(s) {unsupported} are not supported by ahc-train")
+    reserved = sorted(k for k in entry if k in RESERVED)
+    if reserved:
+        raise ValueError(f"{source}: key(s) {reserved} are set by ahc-train's command line, not the config")
+    cfg = TrainConfig(algo=algo, source=source, raw=dict(entry))
+    cfg.n_envs = int(entry.get("n_envs", 1))
+    if cfg.n_envs < 1:
+        raise ValueError(f"{source}: n_envs must be >= 1, got {entry.get('n_envs')!r}")
+    try:
+        cfg.n_timesteps = int(float(entry.get("n_timesteps", cfg.n_timesteps)))
+    except (TypeError, ValueError):
+        raise ValueError(f"{source}: n_timesteps must be a number, got {entry.get('n_timesteps')!r}") from None
+    cfg.policy = str(entry.get("policy", "MlpPolicy"))
+    norm = entry.get("normalize", False)
+    if isinstance(norm, str):
+        norm = _eval_python(norm, "normalize", source)
+    if norm is True:
+        norm = {"norm_obs": True, "norm_reward": True}
+    if norm:
+        if not isinstance(norm, dict):
+            raise ValueError(f"{source}: normalize must be a bool, a mapping or a dict(...) string, got {norm!r}")
+        bad = sorted(set(norm) - {"norm_obs", "norm_reward", "clip_obs", "clip_reward", "epsilon"})
+        if bad:
+            raise ValueError(f"{source}: normalize got unknown key(s) {bad}")
+        cfg.normalize = dict(norm)
+    env_kwargs = entry.get("env_kwargs") or {}
+    if not isinstance(env_kwargs, dict):
+        raise ValueError(f"{source}: env_kwargs must be a mapping, got {env_kwargs!r}")
+    check_env_kwargs(env_kwargs, source)
+    cfg.env_kwargs = dict(env_kwargs)
+    wrapper = entry.get("env_wrapper")
+    if wrapper is not None:
+        from train.wrappers import VEC_EQUIVALENTS
+
+        if wrapper not in VEC_EQUIVALENTS:
+            raise ValueError(f"{source}: env_wrapper {wrapper!r} is not one ahc-train knows: {sorted(VEC_EQUIVALENTS)}")
+        cfg.env_wrapper = wrapper
+    kwargs = {k: v for k, v in entry.items() if k in params}
+    for key in ("learning_rate", "clip_range", "clip_range_vf"):
+        if key in kwargs:
+            kwargs[key] = _schedule(kwargs[key], key, source)
+    if isinstance(kwargs.get("policy_kwargs"), str):
+        kwargs["policy_kwargs"] = _eval_python(kwargs["policy_kwargs"], "policy_kwargs", source)
+    if isinstance(kwargs.get("train_freq"), list):
+        kwargs["train_freq"] = tuple(kwargs["train_freq"])
+    if entry.get("noise_type"):
+        import numpy as np
+        from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+        std = float(entry.get("noise_std", 0.1))
+        noise = {"normal": NormalActionNoise, "ornstein-uhlenbeck": OrnsteinUhlenbeckActionNoise}.get(entry["noise_type"])
+        if noise is None:
+            raise ValueError(f"{source}: noise_type must be 'normal' or 'ornstein-uhlenbeck', got {entry['noise_type']!r}")
+        kwargs["action_noise"] = noise(mean=np.zeros(1), sigma=std * np.ones(1))
+    cfg.algo_kwargs = kwargs
+    return cfg
+
+
+def check_env_kwargs(env_kwargs: dict[str, Any], source: str = "env_kwargs") -> None:
+    """ValueError naming a bad or unknown AHC-v0 argument."""
+    from ahc_env.envs.config import AHCConfig
+
+    try:
+        AHCConfig.from_kwargs(**env_kwargs)
+    except TypeError as exc:
+        allowed = sorted(set(inspect.signature(AHCConfig.from_kwargs).parameters) - {"cls"})
+        unknown = sorted(set(env_kwargs) - set(allowed))
+        raise ValueError(f"{source}: unknown AHC-v0 argument(s) {unknown or exc}; allowed: {allowed}") from None
+    except ValueError as exc:
+        raise ValueError(f"{source}: {exc}") from None
+
+
+def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = ENV_ID) -> TrainConfig:
+    """The ``env_id`` entry of ``path`` (default: the shipped ``hyperparams/ALGO.yml``)."""
+    algo = str(algo).lower()
+    _algo_class(algo)
+    if path is None:
+        path = HYPERPARAMS_DIR / f"{algo}.yml"
+        if not path.exists():
+            raise ValueError(f"no shipped hyperparameters for {algo!r}; give --config FILE "
+                             f"(shipped: {', '.join(p.stem for p in sorted(HYPERPARAMS_DIR.glob('*.yml')))})")
+    data = read_yaml(path)
+    if env_id not in data:
+        raise ValueError(f"config file {path} has no entry for {env_id!r} (keys: {sorted(data)})")
+    return parse_entry(algo, data[env_id], f"{path} [{env_id}]")

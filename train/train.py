@@ -1,0 +1,391 @@
+"""The training logic behind ``ahc-train``: envs, validation, checkpoints, the agent card.
+
+Collection uses the native batched AHC-v0 (:func:`ahc_env.envs.sb3.make_sb3_vec_env`),
+optionally wrapped in the reward shaping of :mod:`train.wrappers` and SB3's ``VecNormalize``.
+A :class:`ValidationCallback` scores the deterministic policy on fixed *validation* seeds of the
+slight, moderate and rough seas (the env's own ``reset(seed=...)`` seeding, so disjoint from the
+leaderboard's evaluation seeds, which go through :data:`eval.scenarios.EVAL_ENTROPY`), writes
+the learning curve as CSV and keeps the best model. Agents are saved in the format of
+:mod:`train.agent` (SB3 zip + JSON card holding the observation statistics).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import platform
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from train.agent import ALGOS, _algo_class, file_sha256
+from train.config import ENV_ID, TrainConfig, load_hyperparams
+
+#: Env arguments that define the agent's interface to the plant: the leaderboard must build
+#: the agent's env with them (every other argument is the scenario's).
+INTERFACE_KEYS = ("control_dt", "command_scale", "preview_steps", "preview_dt")
+#: Validation seas: name -> AHC-v0 condition.
+VALIDATION_SEAS = {"slight": {"sea_state": "slight"}, "moderate": {"sea_state": "moderate"},
+                   "rough": {"sea_state": "rough"}}
+#: Validation seeds are ``VALIDATION_SEED + i`` through the env's own reset seeding.
+VALIDATION_SEED = 1_000_000
+#: Start-up time excluded from the validation score, as the leaderboard excludes its first 60 s.
+VALIDATION_WARMUP_S = 60.0
+
+
+def interface_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The agent's interface arguments (defaults filled in) out of its training env arguments."""
+    from ahc_env.envs.config import AHCConfig
+
+    c = AHCConfig.from_kwargs(**{k: v for k, v in env_kwargs.items() if k in INTERFACE_KEYS})
+    return {"control_dt": c.control_dt, "command_scale": c.command_scale,
+            "preview_steps": c.preview_steps, "preview_dt": c.preview_dt}
+
+
+def make_train_env(cfg: TrainConfig, n_envs: int, seed: int):
+    """The SB3 VecEnv ``cfg`` describes: native batched AHC-v0, reward wrapper, VecNormalize."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from ahc_env.envs.sb3 import make_sb3_vec_env
+    from train.wrappers import VEC_EQUIVALENTS
+
+    env = make_sb3_vec_env(n_envs, seed=seed, **cfg.env_kwargs)
+    if cfg.env_wrapper:
+        env = VEC_EQUIVALENTS[cfg.env_wrapper](env)
+    if cfg.normalize:
+        gamma = cfg.algo_kwargs.get("gamma", 0.99)
+        env = VecNormalize(env, gamma=gamma, **cfg.normalize)
+    return env
+
+
+def obs_stats(env) -> dict[str, Any] | None:
+    """The observation statistics of a ``VecNormalize`` (None without one), as JSON."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    while env is not None and not isinstance(env, VecNormalize):
+        env = getattr(env, "venv", None)
+    if env is None or not env.norm_obs:
+        return None
+    return {"mean": env.obs_rms.mean.tolist(), "var": env.obs_rms.var.tolist(),
+            "count": float(env.obs_rms.count), "clip": float(env.clip_obs), "epsilon": float(env.epsilon)}
+
+
+def find_vecnormalize(env):
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    while env is not None and not isinstance(env, VecNormalize):
+        env = getattr(env, "venv", None)
+    return env
+
+
+def normalizer(stats: dict[str, Any] | None):
+    """A function applying ``stats`` to raw observations (identity for None)."""
+    if not stats:
+        return lambda obs: np.asarray(obs, dtype=np.float32)
+    mean = np.asarray(stats["mean"])
+    var = np.asarray(stats["var"])
+    scale = np.where(var > 1e-10, np.sqrt(var + stats.get("epsilon", 1e-8)), 1.0)  # as train.agent.load_agent
+    clip = stats.get("clip", np.inf)
+    return lambda obs: np.clip((np.asarray(obs) - mean) / scale, -clip, clip).astype(np.float32)
+
+
+def validate(model, stats: dict[str, Any] | None, interface: dict[str, Any], seeds: int = 2,
+             scored_s: float = 100.0, seas: dict[str, dict[str, Any]] = VALIDATION_SEAS,
+             extra_env_kwargs: dict[str, Any] | None = None) -> dict[str, float]:
+    """Heave compensation (%) of the deterministic policy per validation sea.
+
+    ``seeds`` episodes per sea, each ``VALIDATION_WARMUP_S + scored_s`` long, seeded
+    ``VALIDATION_SEED + i`` through the env's own reset (never the evaluation seed space). The
+    score is ``100 (1 - rms payload / rms z_winch)`` over the steps after the warm-up.
+    """
+    from ahc_env.envs.vector import AHCVectorEnv
+
+    norm = normalizer(stats)
+    out = {}
+    for name, condition in seas.items():
+        venv = AHCVectorEnv(num_envs=seeds, episode_s=VALIDATION_WARMUP_S + scored_s, rope_travel_m=1e3,
+                            **{**(extra_env_kwargs or {}), **condition, **interface})
+        obs, _ = venv.reset(seed=VALIDATION_SEED)
+        n = venv.config.n_steps
+        warm = int(round(VALIDATION_WARMUP_S / venv.config.control_dt))
+        z = np.zeros((n, seeds))
+        p = np.zeros((n, seeds))
+        for k in range(n):
+            action, _ = model.predict(norm(obs), deterministic=True)
+            obs, _, _, _, info = venv.step(action)
+            z[k], p[k] = info["z_winch"], info["payload"]
+        rms_z = np.sqrt(np.mean(z[warm:] ** 2))
+        rms_p = np.sqrt(np.mean(p[warm:] ** 2))
+        out[name] = float(100.0 * (1.0 - rms_p / rms_z))
+        venv.close()
+    return out
+
+
+def write_card(zip_path: Path, algo: str, name: str, stats: dict[str, Any] | None, train_env_kwargs: dict[str, Any],
+               training: dict[str, Any]) -> dict[str, Any]:
+    interface = interface_kwargs(train_env_kwargs)
+    card = {
+        "name": name, "algo": algo, "env_id": ENV_ID, "env_kwargs": interface,
+        "knowledge": "preview" if interface["preview_steps"] > 0 else "causal",
+        "preview_s": interface["preview_steps"] * interface["preview_dt"],
+        "obs_normalization": stats,
+        "training": {**training, "env_kwargs": train_env_kwargs, "sha256": file_sha256(zip_path)},
+    }
+    zip_path.with_suffix(".json").write_text(json.dumps(card, indent=2, default=_json_default) + "\n")
+    return card
+
+
+def _json_default(o):
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, tuple):
+        return list(o)
+    return repr(o)
+
+
+def save_agent(model, env, path: str | os.PathLike[str], algo: str, train_env_kwargs: dict[str, Any],
+               training: dict[str, Any]) -> Path:
+    """Write ``path`` (.zip) and its card ``.json`` beside it."""
+    path = Path(path).with_suffix(".zip")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model.save(path)
+    write_card(path, algo, path.stem, obs_stats(env), train_env_kwargs, training)
+    return path
+
+
+def _make_callback(interface, cfg, out: Path, name: str, eval_freq: int, eval_seeds: int, eval_scored_s: float,
+                   training: dict[str, Any], t_start: float, verbose: int):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class ValidationCallback(BaseCallback):
+        """Every ``eval_freq`` env steps: validate, append to the CSV curve, keep the best model."""
+
+        def __init__(self) -> None:
+            super().__init__(verbose)
+            self.curve = out / f"{name}_curve.csv"
+            self.best = -np.inf
+            self.last = 0
+            self.rows: list[dict[str, float]] = []
+
+        def _on_training_start(self) -> None:
+            self.last = self.num_timesteps
+            if not self.curve.exists() or self.num_timesteps == 0:
+                with open(self.curve, "w", newline="") as fh:
+                    csv.writer(fh).writerow(["timesteps", "wall_s", *VALIDATION_SEAS, "mean"])
+            else:  # resumed: keep the earlier rows and their best
+                with open(self.curve) as fh:
+                    rows = list(csv.DictReader(fh))
+                if rows:
+                    self.best = max(float(r["mean"]) for r in rows)
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps - self.last >= eval_freq:
+                self.last = self.num_timesteps
+                self.evaluate()
+            return True
+
+        def _on_training_end(self) -> None:
+            if self.num_timesteps > self.last or not self.rows:
+                self.evaluate()
+
+        def evaluate(self) -> None:
+            stats = obs_stats(self.training_env)
+            scores = validate(self.model, stats, interface, eval_seeds, eval_scored_s,
+                              extra_env_kwargs={k: v for k, v in cfg.env_kwargs.items()
+                                                if k not in ("randomize", "sea_state", "episode_s", "setpoint_step")})
+            mean = float(np.mean(list(scores.values())))
+            wall = time.perf_counter() - t_start + training.get("wall_s_before", 0.0)
+            row = {"timesteps": self.num_timesteps, "wall_s": round(wall, 1), **scores, "mean": mean}
+            self.rows.append(row)
+            with open(self.curve, "a", newline="") as fh:
+                csv.writer(fh).writerow([row["timesteps"], row["wall_s"], *(f"{scores[k]:.4f}" for k in VALIDATION_SEAS),
+                                         f"{mean:.4f}"])
+            for k, v in scores.items():
+                self.logger.record(f"validation/{k}_pct", v)
+            self.logger.record("validation/mean_pct", mean)
+            if verbose:
+                print(f"[validation] {self.num_timesteps} steps, {wall:.0f} s: "
+                      + ", ".join(f"{k} {v:.2f}%" for k, v in scores.items()), flush=True)
+            if mean > self.best:
+                self.best = mean
+                save_agent(self.model, self.training_env, out / f"{name}_best.zip", cfg.algo, cfg.env_kwargs,
+                           {**training, "timesteps": self.num_timesteps, "wall_s": wall, "validation": scores})
+
+    return ValidationCallback()
+
+
+def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: int | None = None, seed: int = 0,
+          n_envs: int | None = None, out: str | os.PathLike[str] = "runs", name: str | None = None,
+          resume: str | os.PathLike[str] | None = None, tensorboard: str | None = None, progress_bar: bool = False,
+          eval_freq: int | None = None, eval_seeds: int = 2, eval_scored_s: float = 100.0,
+          overrides: dict[str, Any] | None = None, verbose: int = 1, command: str | None = None) -> Path:
+    """Train ``algo`` on AHC-v0 and save ``OUT/NAME.zip`` + card; return the zip path.
+
+    ``overrides`` replace hyperparameters of the config entry (same keys as the YAML).
+    """
+    import torch
+    from stable_baselines3.common.utils import set_random_seed
+
+    algo = str(algo).lower()
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algorithm {algo!r}; valid: {', '.join(ALGOS)}")
+    if tensorboard:
+        import importlib.util
+
+        if importlib.util.find_spec("tensorboard") is None:
+            raise ValueError("--tensorboard needs the tensorboard package (pip install tensorboard)")
+    cfg = load_hyperparams(algo, config)
+    if overrides:
+        from train.config import parse_entry
+
+        cfg = parse_entry(algo, {**cfg.raw, **overrides}, cfg.source + " + overrides")
+    torch.set_num_threads(1)
+    set_random_seed(seed)
+    n_envs = int(n_envs or cfg.n_envs)
+    total = int(timesteps if timesteps is not None else cfg.n_timesteps)
+    name = name or algo
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    env = make_train_env(cfg, n_envs, seed)
+    cls = _algo_class(algo)
+    training: dict[str, Any] = {
+        "command": command or f"ahc-train --algo {algo}", "seed": seed, "n_envs": n_envs, "config": cfg.source,
+        "hyperparams": cfg.raw, "sb3": __import__("stable_baselines3").__version__, "torch": torch.__version__,
+        "python": platform.python_version(), "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, 1 torch thread",
+    }
+    if resume is not None:
+        model = _load_checkpoint(cls, resume, env)
+        _apply_resume_hyperparams(model, cfg)
+        card_path = Path(resume).with_suffix(".json")
+        if card_path.exists():
+            card = json.loads(card_path.read_text())
+            stats = card.get("obs_normalization")
+            vn = find_vecnormalize(env)
+            if stats and vn is not None:
+                vn.obs_rms.mean = np.asarray(stats["mean"])
+                vn.obs_rms.var = np.asarray(stats["var"])
+                vn.obs_rms.count = float(stats.get("count", 1e4))
+            training["wall_s_before"] = float(card.get("training", {}).get("wall_s", 0.0))
+            training["resumed_from"] = {"path": str(resume), "timesteps": card.get("training", {}).get("timesteps")}
+        remaining = max(total - model.num_timesteps, 0)
+        reset = False
+    else:
+        model = cls(cfg.policy, env, seed=seed, device="cpu", verbose=0, tensorboard_log=tensorboard,
+                    **cfg.algo_kwargs)
+        remaining, reset = total, True
+    if tensorboard and resume is not None:
+        model.tensorboard_log = tensorboard
+    interface = interface_kwargs(cfg.env_kwargs)
+    eval_freq = int(eval_freq or max(total // 20, 1000))
+    t0 = time.perf_counter()
+    callback = _make_callback(interface, cfg, out, name, eval_freq, eval_seeds, eval_scored_s, training, t0, verbose)
+    model.learn(remaining, callback=callback, progress_bar=progress_bar, reset_num_timesteps=reset, tb_log_name=name)
+    wall = time.perf_counter() - t0 + training.pop("wall_s_before", 0.0)
+    training.update({"timesteps": int(model.num_timesteps), "wall_s": round(wall, 1),
+                     "steps_per_s": round((model.num_timesteps - (0 if reset else total - remaining)) /
+                                          max(time.perf_counter() - t0, 1e-9), 1),
+                     "validation": callback.rows[-1] if callback.rows else None,
+                     "best_validation_mean": callback.best})
+    path = save_agent(model, env, out / f"{name}.zip", algo, cfg.env_kwargs, training)
+    env.close()
+    if verbose:
+        print(f"saved {path} ({model.num_timesteps} steps, {wall:.0f} s); best model {out / (name + '_best.zip')}")
+    return path
+
+
+#: Hyperparameters a resumed run takes from its config (the rest stay the checkpoint's).
+RESUMABLE = ("learning_rate", "batch_size", "tau", "gamma", "gradient_steps", "n_epochs", "clip_range", "ent_coef",
+             "target_entropy")
+
+
+def _apply_resume_hyperparams(model, cfg: TrainConfig) -> None:
+    import torch
+
+    from stable_baselines3.common.utils import FloatSchedule
+
+    for key in RESUMABLE:
+        if key not in cfg.algo_kwargs or not hasattr(model, key):
+            continue
+        value = cfg.algo_kwargs[key]
+        if key == "learning_rate":
+            model.learning_rate = value
+            model._setup_lr_schedule()
+        elif key == "clip_range":
+            model.clip_range = FloatSchedule(value)
+        elif key == "ent_coef":
+            if isinstance(value, (int, float)) and getattr(model, "log_ent_coef", None) is None:
+                model.ent_coef_tensor = torch.tensor(float(value))
+        elif key == "target_entropy":
+            model.target_entropy = float(value)
+        else:
+            setattr(model, key, value)
+
+
+def _load_checkpoint(cls, path, env):
+    """Load ``path`` for further training on ``env``; ValueError if its spaces differ from the env's."""
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"checkpoint {path} does not exist")
+    try:
+        model = cls.load(path, device="cpu")
+    except (ValueError, KeyError, RuntimeError, OSError) as exc:
+        raise ValueError(f"checkpoint {path} cannot be loaded as {cls.__name__}: {exc}") from None
+    check_model_spaces(model, env.observation_space, env.action_space, str(path))
+    model.set_env(env)
+    return model
+
+
+def check_model_spaces(model, observation_space, action_space, label: str) -> None:
+    """ValueError naming what differs between a model's spaces and an env's."""
+    problems = []
+    for what, theirs, ours in (("observation", model.observation_space, observation_space),
+                               ("action", model.action_space, action_space)):
+        if getattr(theirs, "shape", None) != getattr(ours, "shape", None):
+            problems.append(f"{what} space shape {theirs.shape} (checkpoint) vs {ours.shape} (env)")
+        elif hasattr(theirs, "low") and not (np.allclose(theirs.low, ours.low) and np.allclose(theirs.high, ours.high)):
+            problems.append(f"{what} space bounds differ (checkpoint {theirs} vs env {ours})")
+    if problems:
+        raise ValueError(f"checkpoint {label} was trained on other spaces than this {ENV_ID}: " + "; ".join(problems))
+
+
+def plot_curve(csv_path: str | os.PathLike[str], png_path: str | os.PathLike[str], title: str = "") -> Path:
+    """Training curve PNG (validation heave compensation vs env steps) from the CSV."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(csv_path) as fh:
+        rows = list(csv.DictReader(fh))
+    steps = np.array([float(r["timesteps"]) for r in rows])
+    fig, ax = plt.subplots(figsize=(6, 3.6), dpi=100)
+    for key in VALIDATION_SEAS:
+        ax.plot(steps, [float(r[key]) for r in rows], marker=".", label=key)
+    wall = [float(r["wall_s"]) for r in rows]
+    if wall:
+        ax.text(0.01, 0.02, f"wall {wall[-1]:.0f} s at {int(steps[-1]):,} steps", transform=ax.transAxes, fontsize=8)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("heave compensation, % (validation seeds)")
+    late = [float(r[k]) for r in rows[len(rows) // 2:] for k in VALIDATION_SEAS]
+    bottom = min(max(min(late) - 3.0, 50.0), 95.0) if late else 50.0
+    ax.set_ylim(bottom, 100)  # early points below the axis are off the chart (see the CSV)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    ax.set_title(title or Path(csv_path).stem)
+    fig.tight_layout()
+    fig.savefig(png_path)
+    plt.close(fig)
+    return Path(png_path)
+
+
+def command_line() -> str:
+    return "ahc-train " + " ".join(shlex.quote(a) for a in sys.argv[1:])

@@ -1,0 +1,45 @@
+"""Reward shaping used in training (the env and its leaderboard metric are untouched).
+
+AHC-v0 rewards ``r = -(e / sigma)^2 - p a^2``: at 99 % heave compensation a step earns about
+``-1e-4``, so the squared error leaves almost no signal to tell a 98 % policy from a 99.5 % one.
+:class:`AbsErrorReward` gives ``-sqrt(-r)`` instead, ``-|e| / sigma`` when the command penalty
+``p`` is 0: the same optimum, ranked the same way, with a gradient that does not vanish near it.
+
+Both a gymnasium wrapper (for ``rl_zoo3``'s ``env_wrapper``) and a ``VecEnvWrapper`` (for the
+native batched SB3 env ``ahc-train`` collects with) are given; they compute the same thing.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnvWrapper
+
+
+def abs_error_reward(reward):
+    """``-sqrt(-r)``: the rms-like reward (``-|e|/sigma`` with no command penalty)."""
+    return -np.sqrt(np.maximum(-np.asarray(reward, dtype=np.float64), 0.0))
+
+
+class AbsErrorReward(gym.RewardWrapper):
+    """Single-env version (``env_wrapper: train.wrappers.AbsErrorReward`` in a zoo YAML)."""
+
+    def reward(self, reward):
+        return float(abs_error_reward(reward))
+
+
+class VecAbsErrorReward(VecEnvWrapper):
+    """The same transform on an SB3 ``VecEnv``."""
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        return obs, abs_error_reward(rewards).astype(np.float32), dones, infos
+
+
+#: Gym wrapper name (as a zoo YAML writes it) -> the VecEnv wrapper ``ahc-train`` applies.
+VEC_EQUIVALENTS = {
+    "train.wrappers.AbsErrorReward": VecAbsErrorReward,
+}
