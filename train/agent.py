@@ -146,12 +146,18 @@ def load_agent(spec: str | os.PathLike[str], algo: str | None = None) -> Agent:
 
 def check_spaces(agent: Agent, observation_space: Any, action_space: Any) -> None:
     """Raise ValueError naming what differs between the agent's spaces and the env's."""
-    problems = []
-    for label, theirs, ours in (("observation", agent.model.observation_space, observation_space),
-                                ("action", agent.model.action_space, action_space)):
-        if getattr(theirs, "shape", None) != getattr(ours, "shape", None):
-            problems.append(f"{label} shape {theirs.shape} (agent) vs {ours.shape} (env)")
-        elif hasattr(theirs, "low") and not (np.allclose(theirs.low, ours.low) and np.allclose(theirs.high, ours.high)):
-            problems.append(f"{label} bounds differ between the agent and the env")
+    problems = space_mismatches(agent.model, observation_space, action_space, "agent")
     if problems:
         raise ValueError(f"agent {agent.name!r} does not fit this env: " + "; ".join(problems))
+
+
+def space_mismatches(model: Any, observation_space: Any, action_space: Any, who: str = "model") -> list[str]:
+    """What differs between an SB3 model's spaces and an env's (empty when they fit)."""
+    problems = []
+    for label, theirs, ours in (("observation", model.observation_space, observation_space),
+                                ("action", model.action_space, action_space)):
+        if getattr(theirs, "shape", None) != getattr(ours, "shape", None):
+            problems.append(f"{label} shape {theirs.shape} ({who}) vs {ours.shape} (env)")
+        elif hasattr(theirs, "low") and not (np.allclose(theirs.low, ours.low) and np.allclose(theirs.high, ours.high)):
+            problems.append(f"{label} bounds differ ({who} {theirs} vs env {ours})")
+    return problems

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from train.agent import ALGOS, _algo_class
+from train.agent import _algo_class
 
 #: Where the shipped hyperparameter files live.
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"

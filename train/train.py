@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from train.agent import ALGOS, _algo_class, file_sha256
+from train.agent import ALGOS, _algo_class, file_sha256, space_mismatches
 from train.config import ENV_ID, TrainConfig, load_hyperparams
 
 #: Env arguments that define the agent's interface to the plant: the leaderboard must build
@@ -346,13 +346,7 @@ def _load_checkpoint(cls, path, env):
 
 def check_model_spaces(model, observation_space, action_space, label: str) -> None:
     """ValueError naming what differs between a model's spaces and an env's."""
-    problems = []
-    for what, theirs, ours in (("observation", model.observation_space, observation_space),
-                               ("action", model.action_space, action_space)):
-        if getattr(theirs, "shape", None) != getattr(ours, "shape", None):
-            problems.append(f"{what} space shape {theirs.shape} (checkpoint) vs {ours.shape} (env)")
-        elif hasattr(theirs, "low") and not (np.allclose(theirs.low, ours.low) and np.allclose(theirs.high, ours.high)):
-            problems.append(f"{what} space bounds differ (checkpoint {theirs} vs env {ours})")
+    problems = space_mismatches(model, observation_space, action_space, "checkpoint")
     if problems:
         raise ValueError(f"checkpoint {label} was trained on other spaces than this {ENV_ID}: " + "; ".join(problems))
 
