@@ -43,7 +43,7 @@ class AHCConfig:
     heading_deg: float = 135.0
     episode_s: float = 200.0
     control_dt: float = 0.05
-    sim_dt: float = 0.01
+    sim_dt: float = 0.05
     disturbance: FlatBand | None = None
     noise: FlatBand | None = None
     winch: WinchParams = field(default_factory=WinchParams)
