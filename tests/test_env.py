@@ -183,6 +183,18 @@ def test_bad_kwargs_raise_value_error_naming_allowed_values(kwargs, words):
         assert word in str(err.value)
 
 
+def test_own_vessel_and_crane(reference_rao_path):
+    env = AHCEnv(rao=str(reference_rao_path), crane={"y_m": 10.0}, **SHORT)
+    env.reset(seed=0)
+    kcs = AHCEnv(**SHORT)
+    kcs.reset(seed=0)
+    assert env.episode.heave_scale_m != kcs.episode.heave_scale_m
+    with pytest.raises(ValueError, match="rao"):
+        AHCEnv(rao=42)
+    with pytest.raises(ValueError, match="crane"):
+        AHCEnv(crane={"height": 3.0})
+
+
 def test_unsupported_render_mode_raises():
     with pytest.raises(ValueError, match="rgb_array"):
         AHCEnv(render_mode="human")

@@ -95,6 +95,8 @@ class AHCEnv(gym.Env):
     - ``payload_mass``: kg (1000). ``winch``: overrides of :class:`~ahc_env.plant.WinchParams`
       fields (e.g. ``{"viscous_friction": 1.3e4}``) or a ``WinchParams``.
     - ``crane``: overrides of :class:`~ahc_env.vessel.CraneGeometry`.
+    - ``rao``: the vessel, a :class:`~ahc_env.vessel.RaoTable` or a path to a RAO CSV (the
+      shipped KCS table by default).
     - ``command_scale``: ``u_p`` per unit action (5). ``command_penalty``: reward weight (1e-3).
     - ``preview_steps``, ``preview_dt``: future net-heave samples in the observation (0, 0.5 s).
     - ``randomize``: per-reset uniform ranges, keys ``hs_m``, ``tp_s``, ``heading_deg``,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -13,6 +14,7 @@ from ahc_env.plant import WinchParams
 from ahc_env.sea.noise import PAPER_DISTURBANCE, PAPER_NOISE, FlatBand
 from ahc_env.sea.spectra import SEA_STATES, SeaState, sea_state_from
 from ahc_env.vessel.motion import CraneGeometry
+from ahc_env.vessel.rao import RaoTable, read_rao_csv
 
 #: Keys a domain-randomisation mapping may hold, each a ``(low, high)`` range drawn uniformly.
 RANDOMIZE_KEYS = ("hs_m", "tp_s", "heading_deg", "payload_mass_kg", "setpoint_m")
@@ -48,6 +50,7 @@ class AHCConfig:
     noise: FlatBand | None = None
     winch: WinchParams = field(default_factory=WinchParams)
     crane: CraneGeometry = field(default_factory=CraneGeometry)
+    rao: RaoTable | None = None
     command_scale: float = 5.0
     preview_steps: int = 0
     preview_dt: float = 0.5
@@ -70,6 +73,7 @@ class AHCConfig:
         payload_mass: float | None = None,
         winch: Mapping[str, float] | WinchParams | None = None,
         crane: Mapping[str, float] | CraneGeometry | None = None,
+        rao: RaoTable | str | os.PathLike[str] | None = None,
         command_scale: float = 5.0,
         preview_steps: int = 0,
         preview_dt: float = 0.5,
@@ -128,7 +132,7 @@ class AHCConfig:
         return cls(
             sea_state=sea, heading_deg=heading, episode_s=episode, control_dt=control, sim_dt=sim,
             disturbance=disturbance_band, noise=noise_band,
-            winch=params, crane=geometry,
+            winch=params, crane=geometry, rao=_rao(rao),
             command_scale=require_positive("command_scale", command_scale),
             preview_steps=int(preview_steps), preview_dt=preview, randomize=randomize,
             rope_travel_m=require_positive("rope_travel_m", rope_travel_m, "m"),
@@ -145,6 +149,14 @@ class AHCConfig:
     def n_sub(self) -> int:
         """Plant steps per control step."""
         return int(round(self.control_dt / self.sim_dt))
+
+
+def _rao(value: RaoTable | str | os.PathLike[str] | None) -> RaoTable | None:
+    if value is None or isinstance(value, RaoTable):
+        return value
+    if isinstance(value, (str, os.PathLike)):
+        return read_rao_csv(value)
+    raise ValueError(f"rao must be None (the shipped KCS), a RaoTable or a CSV path, got {type(value).__name__}")
 
 
 def default_sim_dt(control_dt: float, stochastic_inputs: bool) -> float:

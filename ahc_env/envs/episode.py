@@ -65,9 +65,10 @@ def plant_discretization(params: WinchParams, dt_s: float) -> WinchDiscretizatio
     return discretize(params, dt_s)
 
 
-def draw_episode(config: AHCConfig, seed: np.random.SeedSequence, rao: RaoTable | None = None) -> Episode:
-    """Draw one episode's conditions and signals from ``seed``."""
-    rao = rao or kcs_rao()
+def draw_episode(config: AHCConfig, seed: np.random.SeedSequence) -> Episode:
+    """Draw one episode's conditions and signals from ``seed`` (the vessel: ``config.rao``, by
+    default the shipped KCS table)."""
+    rao = config.rao or kcs_rao()
     conditions_ss, waves_ss, disturbance_ss, noise_ss = seed.spawn(4)
     sea, heading, winch, setpoint_step = _conditions(config, np.random.default_rng(conditions_ss))
 
