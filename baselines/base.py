@@ -82,9 +82,15 @@ class LoopInputs:
         return int(round(ratio))
 
 
+def bare_reference(net_heave: SampledSignal, dt_s: float, duration_s: float) -> np.ndarray:
+    """``r = -z_winch`` and its exact derivatives 1..4 at ``k dt_s``, shape (5, n + 1)."""
+    t = np.arange(int(round(duration_s / dt_s)) + 1) * dt_s
+    return np.stack([-net_heave.evaluate(t, order) for order in range(MAX_DERIVATIVE + 1)])
+
+
 def loop_inputs(net_heave: SampledSignal, winch: WinchParams, dt_s: float, duration_s: float,
                 disturbance: np.ndarray | None = None, noise: np.ndarray | None = None,
-                setpoint: np.ndarray | None = None) -> LoopInputs:
+                setpoint: np.ndarray | None = None, reference: np.ndarray | None = None) -> LoopInputs:
     """Sample a net-heave record (and optional disturbance, noise, setpoint) at the plant step.
 
     Parameters
@@ -98,6 +104,9 @@ def loop_inputs(net_heave: SampledSignal, winch: WinchParams, dt_s: float, durat
         At least ``n`` values held over the plant steps, m/s^2 (zero by default).
     noise, setpoint : ndarray, optional
         At least ``n + 1`` values at the plant instants, m (zero by default).
+    reference : ndarray, optional
+        :func:`bare_reference` of ``net_heave`` already evaluated (callers scoring many runs on
+        one record share it); it is not modified, and is shared when the setpoint is zero.
     """
     n = int(round(duration_s / dt_s))
     t = np.arange(n + 1) * dt_s
@@ -113,8 +122,13 @@ def loop_inputs(net_heave: SampledSignal, winch: WinchParams, dt_s: float, durat
         return a[:size].copy()
 
     sp = take("setpoint", setpoint, n + 1)
-    reference = np.stack([-net_heave.evaluate(t, order) for order in range(MAX_DERIVATIVE + 1)])
-    reference[0] += sp
+    if reference is None:
+        reference = bare_reference(net_heave, dt_s, duration_s)
+    elif reference.shape != (MAX_DERIVATIVE + 1, n + 1):
+        raise ValueError(f"reference must have shape {(MAX_DERIVATIVE + 1, n + 1)}, got {reference.shape}")
+    if np.any(sp != 0.0):
+        reference = reference.copy()
+        reference[0] += sp
     return LoopInputs(dt_s, t, -reference[0] + sp, reference, sp,
                       take("disturbance", disturbance, n), take("noise", noise, n + 1), winch)
 

@@ -41,7 +41,7 @@ from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import AHCCore
 from ahc_env.envs.episode import Episode, draw_episode
 from ahc_env.metrics import score, welch_psd, window_mask
-from baselines.base import LoopHistory, LoopInputs, episode_loop_inputs
+from baselines.base import LoopHistory, LoopInputs, bare_reference, loop_inputs
 from eval.policies import PREDICT_BATCH, Policy, check_policy_spaces, resolve_policy
 from eval.scenarios import SCENARIOS, Scenario, eval_seed, get_scenario
 
@@ -124,43 +124,28 @@ class RunRecord:
 
 
 class _ReferenceCache:
-    """``loop_inputs`` without re-evaluating the reference of a net-heave record already seen."""
+    """:func:`~baselines.base.loop_inputs` with the 1 ms reference of each net-heave record
+    evaluated once (scenarios sharing a sea share it, read-only)."""
 
     def __init__(self) -> None:
-        self._refs: dict[tuple[int, float, int], tuple[Any, np.ndarray, np.ndarray]] = {}
+        self._refs: dict[tuple[int, float, int], tuple[Any, np.ndarray]] = {}
 
-    def _base(self, episode: Episode, dt_s: float, n: int) -> tuple[Any, np.ndarray, np.ndarray]:
+    def reference(self, episode: Episode, dt_s: float, n: int) -> np.ndarray:
         key = (id(episode.net_heave), dt_s, n)
         if key not in self._refs:
-            base = episode_loop_inputs(episode, dt_s, n * dt_s)  # setpoint zero: the bare reference
-            base.reference.flags.writeable = False
-            self._refs[key] = (episode.net_heave, base.t_s, base.reference)
-        return self._refs[key]
+            ref = bare_reference(episode.net_heave, dt_s, n * dt_s)
+            ref.flags.writeable = False
+            self._refs[key] = (episode.net_heave, ref)  # the record is kept so its id stays unique
+        return self._refs[key][1]
 
     def z_winch(self, episode: Episode, dt_s: float, n: int) -> np.ndarray:
         """``net_heave.evaluate(k dt_s)``, k = 0..n, from the cached reference (negation is exact)."""
-        return -self._base(episode, dt_s, n)[2][0]
+        return -self.reference(episode, dt_s, n)[0]
 
     def inputs(self, episode: Episode, dt_s: float, duration_s: float) -> LoopInputs:
         n = int(round(duration_s / dt_s))
-        _, t, reference0 = self._base(episode, dt_s, n)
-        # loop_inputs' own arithmetic, with the scenario's setpoint, disturbance and noise.
-        sp = _take("setpoint", episode.setpoint, n + 1)
-        if np.any(sp != 0.0):
-            reference = reference0.copy()
-            reference[0] += sp
-        else:  # adding zeros changes nothing: share the (read-only) reference
-            reference = reference0
-        return LoopInputs(dt_s, t, -reference[0] + sp, reference, sp,
-                          _take("disturbance", episode.disturbance, n), _take("noise", episode.noise, n + 1),
-                          episode.winch)
-
-
-def _take(name: str, values: np.ndarray, size: int) -> np.ndarray:
-    a = np.asarray(values, dtype=float).reshape(-1)
-    if a.size < size:
-        raise ValueError(f"{name} has {a.size} samples; the run needs {size}")
-    return a[:size].copy()
+        return loop_inputs(episode.net_heave, episode.winch, dt_s, duration_s, episode.disturbance,
+                           episode.noise, episode.setpoint, reference=self.reference(episode, dt_s, n))
 
 
 def resolve_scenarios(names: Iterable[str] | None = None, **overrides: Any) -> list[Scenario]:
