@@ -52,17 +52,12 @@ The closed loop (:meth:`MPCController.run`) is compiled as one numba function: t
 from __future__ import annotations
 
 import math
-import sys
-import time
 from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
-from llvmlite import ir
-from numba import types
-from numba.core import cgutils
-from numba.extending import intrinsic
 
+from ahc_env.numba_intrinsics import monotonic_ns
 from ahc_env.plant import WinchParams, discretize, step_inplace_nb
 
 from .base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
@@ -484,32 +479,6 @@ def solve_qp(H, g, G, h, max_iter: int = 200):
 
 
 # ----------------------------------------------------------------------------------------------
-# Timing: clock_gettime(CLOCK_MONOTONIC) from compiled code (cacheable: linked by name)
-# ----------------------------------------------------------------------------------------------
-
-_HAS_CLOCK = sys.platform != "win32" and hasattr(time, "CLOCK_MONOTONIC")
-_CLOCK_ID = int(getattr(time, "CLOCK_MONOTONIC", 1))
-
-
-@intrinsic
-def _monotonic_ns(typingctx):
-    def codegen(context, builder, signature, args):
-        i64 = ir.IntType(64)
-        i32 = ir.IntType(32)
-        if not _HAS_CLOCK:
-            return ir.Constant(i64, 0)
-        ts = cgutils.alloca_once(builder, i64, size=2)  # struct timespec {time_t; long} on LP64
-        fnty = ir.FunctionType(i32, [i32, i64.as_pointer()])
-        fn = cgutils.get_or_insert_function(builder.module, fnty, "clock_gettime")
-        builder.call(fn, [ir.Constant(i32, _CLOCK_ID), ts])
-        sec = builder.load(ts)
-        nsec = builder.load(builder.gep(ts, [ir.Constant(i32, 1)]))
-        return builder.add(builder.mul(sec, ir.Constant(i64, 1_000_000_000)), nsec)
-
-    return types.int64(), codegen
-
-
-# ----------------------------------------------------------------------------------------------
 # Closed loop (numba)
 # ----------------------------------------------------------------------------------------------
 
@@ -555,9 +524,9 @@ def _closed_loop(ref, noise, dist, steps_per, n_p, preview, Fx, Fr, r_w, J, G, G
             g[0] -= r_w * u_prev
             for i in range(m):
                 h[i] = h0[i] + hx[i] * xm[0]
-            t0 = _monotonic_ns()
+            t0 = monotonic_ns()
             st, na, it = solve_qp_nb(J, G, Gt, h, g, U, lam, active, work, 50 * m)
-            t1 = _monotonic_ns()
+            t1 = monotonic_ns()
             solve_ns[k_mpc] = t1 - t0
             status[k_mpc] = st
             iters[k_mpc] = it

@@ -49,11 +49,8 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from numba import types
-from numba.core import cgutils
-from numba.extending import intrinsic
-
 from .._validation import require_positive
+from ..numba_intrinsics import data_ptr, row_ptr, stack_f64
 
 __all__ = [
     "WinchParams",
@@ -283,48 +280,6 @@ _TAYLOR_ORDER = 16  # with ||X||_1 <= 0.5 the truncation error is below 0.5**17/
 _Q = 6  # augmented size: 4 states + 2 held inputs (u, d)
 
 
-@intrinsic
-def _stack_f64(typingctx, n):
-    """Pointer to ``n`` float64 of stack scratch (``n`` a literal int); no heap, no refcounts."""
-    if not isinstance(n, types.IntegerLiteral):
-        return None
-
-    def codegen(context, builder, signature, args):
-        return cgutils.alloca_once(
-            builder, context.get_value_type(types.float64), size=n.literal_value
-        )
-
-    return types.CPointer(types.float64)(n), codegen
-
-
-@intrinsic
-def _data_ptr(typingctx, arr):
-    """Pointer to the data of a C-contiguous float64 array."""
-    if not (isinstance(arr, types.Array) and arr.dtype == types.float64 and arr.layout == "C"):
-        return None
-
-    def codegen(context, builder, signature, args):
-        return context.make_array(arr)(context, builder, value=args[0]).data
-
-    return types.CPointer(types.float64)(arr), codegen
-
-
-@intrinsic
-def row_ptr(typingctx, arr, i):
-    """Pointer to ``arr[i, 0]`` of a C-contiguous 2-D float64 array (no view is created)."""
-    if not (isinstance(arr, types.Array) and arr.ndim == 2 and arr.dtype == types.float64
-            and arr.layout == "C" and isinstance(i, types.Integer)):
-        return None
-
-    def codegen(context, builder, signature, args):
-        ary = context.make_array(signature.args[0])(context, builder, value=args[0])
-        ncols = builder.extract_value(ary.shape, 1)
-        index = context.cast(builder, args[1], signature.args[1], types.intp)
-        return builder.gep(ary.data, [builder.mul(index, ncols)])
-
-    return types.CPointer(types.float64)(arr, i), codegen
-
-
 @numba.njit(cache=True)
 def _segment(c, mode, tau, w):
     """Transition of one linear segment of ``mode`` lasting ``tau``, written to ``w[0:24]``.
@@ -407,7 +362,7 @@ def _apply_segment(w, x, u, d):
 @numba.njit(cache=True)
 def _hit_step(x, u, d, mode, t_hit, stop, c):
     # Rare path (once per arrival at a stop): free for t_hit, then held for dt - t_hit.
-    w = _stack_f64(108)
+    w = stack_f64(108)
     _segment(c, mode, t_hit, w)
     _apply_segment(w, x, u, d)
     x[0] = stop
@@ -419,8 +374,8 @@ def _hit_step(x, u, d, mode, t_hit, stop, c):
 @numba.njit(cache=True)
 def _fill_transitions(coef):
     # phi and gam of every mode over dt, from the same routine the hit path uses.
-    c = _data_ptr(coef)
-    w = _stack_f64(108)
+    c = data_ptr(coef)
+    w = stack_f64(108)
     for mode in range(_N_MODES):
         _segment(c, mode, coef[_DT], w)
         for i in range(4):
@@ -523,7 +478,7 @@ def step_inplace_nb(x, u, d, coef):
     A ``x_p`` outside the stops is first projected onto them (the plant can never be there).
     Loops over many plants call :func:`step_row_nb` instead, which takes rows of 2-D arrays.
     """
-    _step_ptr(_data_ptr(x), u, d, _data_ptr(coef))
+    _step_ptr(data_ptr(x), u, d, data_ptr(coef))
 
 
 @numba.njit(cache=True, inline="always")
@@ -538,7 +493,7 @@ def _step_batch(x, u, d, out, coef):
     for i in range(x.shape[0]):
         for j in range(4):
             out[i, j] = x[i, j]
-        _step_ptr(row_ptr(out, i), u[i], d[i], _data_ptr(coef))
+        _step_ptr(row_ptr(out, i), u[i], d[i], data_ptr(coef))
 
 
 @numba.njit(cache=True)
@@ -548,7 +503,7 @@ def _simulate_nb(x0, u, d, out, coef):
     for t in range(u.shape[0]):
         for j in range(4):
             out[t + 1, j] = out[t, j]
-        _step_ptr(row_ptr(out, t + 1), u[t], d[t], _data_ptr(coef))
+        _step_ptr(row_ptr(out, t + 1), u[t], d[t], data_ptr(coef))
 
 
 # ----------------------------------------------------------------------------------------------
