@@ -16,7 +16,7 @@ derivatives, the previewed reference). They get it through one documented channe
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -24,17 +24,8 @@ from ahc_env.envs.episode import Episode
 from ahc_env.plant import WinchParams
 from ahc_env.sea.record import MAX_DERIVATIVE, SampledSignal
 
-KNOWLEDGE = ("causal", "preview", "oracle")
 #: Limit on every baseline's command ``|u_p|``: the authors clipped controller outputs at 200.
 COMMAND_LIMIT = 200.0
-
-
-@runtime_checkable
-class Policy(Protocol):
-    """What the harness needs of any policy (SB3 agents satisfy it as they are)."""
-
-    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]: ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,8 +48,10 @@ class LoopInputs:
         Acceleration on the rope held over each plant step, m/s^2.
     noise : ndarray, shape (n + 1,)
         Encoder noise added to the measured rope length, m.
-    winch : WinchParams
-        Plant parameters.
+    plant : WinchParams
+        The scenario's true winch, for the simulation only. A controller designs on its own
+        nominal model (``Controller.nominal``) and never reads this; only the oracle, whose
+        class is to know the truth, may.
     """
 
     dt_s: float
@@ -68,7 +61,7 @@ class LoopInputs:
     setpoint: np.ndarray
     disturbance: np.ndarray
     noise: np.ndarray
-    winch: WinchParams
+    plant: WinchParams
 
     @property
     def n_steps(self) -> int:
@@ -88,7 +81,7 @@ def bare_reference(net_heave: SampledSignal, dt_s: float, duration_s: float) -> 
     return np.stack([-net_heave.evaluate(t, order) for order in range(MAX_DERIVATIVE + 1)])
 
 
-def loop_inputs(net_heave: SampledSignal, winch: WinchParams, dt_s: float, duration_s: float,
+def loop_inputs(net_heave: SampledSignal, plant: WinchParams, dt_s: float, duration_s: float,
                 disturbance: np.ndarray | None = None, noise: np.ndarray | None = None,
                 setpoint: np.ndarray | None = None, reference: np.ndarray | None = None) -> LoopInputs:
     """Sample a net-heave record (and optional disturbance, noise, setpoint) at the plant step.
@@ -97,7 +90,8 @@ def loop_inputs(net_heave: SampledSignal, winch: WinchParams, dt_s: float, durat
     ----------
     net_heave : SampledSignal
         ``z_winch``, m (an env episode's, or the study authors' own record).
-    winch : WinchParams
+    plant : WinchParams
+        The true winch the run simulates.
     dt_s, duration_s : float
         Plant step and run length, s.
     disturbance : ndarray, optional
@@ -130,7 +124,7 @@ def loop_inputs(net_heave: SampledSignal, winch: WinchParams, dt_s: float, durat
         reference = reference.copy()
         reference[0] += sp
     return LoopInputs(dt_s, t, -reference[0] + sp, reference, sp,
-                      take("disturbance", disturbance, n), take("noise", noise, n + 1), winch)
+                      take("disturbance", disturbance, n), take("noise", noise, n + 1), plant)
 
 
 def episode_loop_inputs(episode: Episode, sim_dt: float, duration_s: float,

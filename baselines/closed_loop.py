@@ -97,7 +97,7 @@ def run_law(law: int, params: np.ndarray, inputs: LoopInputs, reference: np.ndar
     ref = np.ascontiguousarray(inputs.reference if reference is None else reference)
     n = inputs.n_steps
     rope, command, swash = np.empty(n + 1), np.empty(n + 1), np.empty(n + 1)
-    coef = discretize(inputs.winch, inputs.dt_s).coef
+    coef = discretize(inputs.plant, inputs.dt_s).coef
     _closed_loop(law, np.ascontiguousarray(params, dtype=np.float64), ref, inputs.noise,
                  inputs.disturbance, coef, inputs.dt_s, float(command_limit), rope, command, swash)
     return LoopHistory(inputs.t_s, inputs.z_winch, rope, command, swash)

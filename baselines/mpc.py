@@ -600,7 +600,7 @@ class MPCController(Controller):
         a predicted constraint by more than 1e-9, plus plant steps with ``|x_p|`` beyond the stop.
         """
         cfg = self.config
-        params = inputs.winch
+        params = inputs.plant
         qp = self.qp(params)
         steps_per = inputs.steps_per(cfg.Ts)
         n = inputs.n_steps

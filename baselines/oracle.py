@@ -200,7 +200,7 @@ class _Problem:
     """Everything about one record the QP and the evaluations share."""
 
     def __init__(self, config: OracleConfig, inputs: LoopInputs):
-        winch = inputs.winch
+        winch = inputs.plant
         if winch.relief_pressure_pa is not None:
             raise ValueError(
                 "the oracle's QP is exact for the paper's linear plant with swash end stops; the "
@@ -317,7 +317,7 @@ class _Problem:
         A_eq = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(4 * N, nv))
         b_eq = np.zeros(4 * N)
         # Bounds: x_p,k (k = 1..N) and u_k (k = 0..N-1), both signs.
-        lim = self.inputs.winch.swash_limit - cfg.swash_margin
+        lim = self.inputs.plant.swash_limit - cfg.swash_margin
         xp_cols = 5 * np.arange(1, N + 1) - 4
         u_cols = 5 * k
         bc = np.concatenate([xp_cols, xp_cols, u_cols, u_cols])
@@ -434,7 +434,7 @@ class OracleController(Controller):
             # the 1e-9 tolerance of metrics.saturation_fraction: this one counts |x_p| >= L - 1e-6.
             "swash_at_bound_fraction": np.array(float(np.mean(
                 np.abs(x[window_mask(inputs.t_s, sol.window_s), 0])
-                >= inputs.winch.swash_limit - _AT_BOUND_TOL))),
+                >= inputs.plant.swash_limit - _AT_BOUND_TOL))),
         }
         return LoopHistory(inputs.t_s.copy(), inputs.z_winch.copy(), x[:, 3].copy(), command,
                            x[:, 0].copy(), extra)

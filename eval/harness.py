@@ -54,7 +54,7 @@ def run_controller_on_inputs(controller: Controller, inputs: LoopInputs, window_
     history = controller.run(inputs)
     wall = time.perf_counter() - t0
     s = score(history.t_s, history.z_winch, history.rope - inputs.setpoint, history.command, history.swash,
-              window_s, inputs.winch.swash_limit)
+              window_s, inputs.plant.swash_limit)
     return RunResult(controller.name, scenario, seed, window_s[1] - window_s[0], controller.control_dt,
                      controller.knowledge, s, wall, history, window_s)
 

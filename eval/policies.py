@@ -31,7 +31,8 @@ from typing import Any
 import numpy as np
 
 import baselines
-from baselines.base import KNOWLEDGE, Controller
+from ahc_env.policy import check_knowledge
+from baselines.base import Controller
 
 #: Env arguments that belong to a policy's interface (what it observes and how it acts); the
 #: scenario sets everything else (sea, winch, noise, disturbance, setpoint).
@@ -106,13 +107,6 @@ def valid_names_message() -> str:
             + "; or ALGO:PATH.zip (ALGO one of ppo, sac, td3, a2c, ddpg) or module:callable")
 
 
-def _check_knowledge(value: Any, who: str) -> str:
-    k = str(value).lower()
-    if k not in KNOWLEDGE:
-        raise ValueError(f"{who} declares knowledge {value!r}; it must be one of {', '.join(KNOWLEDGE)}")
-    return k
-
-
 def interface_kwargs(env_kwargs: dict[str, Any] | None) -> dict[str, Any]:
     """The interface part of an agent's training ``env_kwargs`` (the rest is the scenario's)."""
     return {k: v for k, v in (env_kwargs or {}).items() if k in INTERFACE_KWARGS}
@@ -124,7 +118,7 @@ def _preview_s(kwargs: dict[str, Any]) -> float:
 
 def _from_controller(ctrl: Controller, spec: str, name: str | None = None, sha: str | None = None) -> Policy:
     return Policy(name=name or ctrl.name or spec, spec=spec, kind="controller", obj=ctrl,
-                  knowledge=_check_knowledge(ctrl.knowledge, f"controller {spec!r}"),
+                  knowledge=check_knowledge(ctrl.knowledge, f"controller {spec!r}"),
                   control_dt=float(ctrl.control_dt), preview_s=float(getattr(ctrl, "preview_s", 0.0)), sha256=sha)
 
 
@@ -186,7 +180,7 @@ def as_policy(obj: Any, spec: str | None = None, name: str | None = None,
         kwargs["control_dt"] = float(obj.control_dt)
     return Policy(name=str(name or getattr(obj, "name", None) or spec), spec=spec,
                   kind="agent" if is_agent else "callable", obj=obj,
-                  knowledge=_check_knowledge(knowledge or getattr(obj, "knowledge", "causal"), f"policy {spec!r}"),
+                  knowledge=check_knowledge(knowledge or getattr(obj, "knowledge", "causal"), f"policy {spec!r}"),
                   control_dt=float(kwargs.get("control_dt", 0.05)), preview_s=_preview_s(kwargs),
                   sha256=sha256 or getattr(obj, "sha256", None), env_kwargs=kwargs,
                   batched=is_agent or bool(getattr(obj, "supports_batch", False)))

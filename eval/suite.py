@@ -228,7 +228,7 @@ def run_metrics(history: LoopHistory, prepared: Prepared,
     offset = bool(np.any(sp != 0.0))
     rope = history.rope - sp if offset else history.rope
     s = score(history.t_s, history.z_winch, rope, history.command, history.swash, prepared.window,
-              prepared.inputs.winch.swash_limit)
+              prepared.inputs.plant.swash_limit)
     metrics: dict[str, Any] = {**s.as_dict(), "overshoot_m": None, "settling_time_s": None}
     if offset:
         metrics["overshoot_m"], metrics["settling_time_s"] = offset_metrics(history.t_s, history.payload, sp)

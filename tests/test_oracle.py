@@ -40,7 +40,7 @@ def _pd_loop(r, d, kp, kd, tf, limit, h, rope, swash, command, *kernel_args):
 def _pd(inputs):
     n = inputs.n_steps
     rope, swash, command = np.empty(n + 1), np.empty(n + 1), np.empty(n + 1)
-    disc = discretize(inputs.winch, inputs.dt_s)
+    disc = discretize(inputs.plant, inputs.dt_s)
     _pd_loop(inputs.reference[0], inputs.disturbance, 5.86, 5.46, 0.03, COMMAND_LIMIT, inputs.dt_s,
              rope, swash, command, *disc.kernel_args())
     return rope, swash, command
@@ -81,7 +81,7 @@ def test_oracle_beats_pd_respects_limits_and_model_is_exact(short_runs, sea):
     u = h.command[:n].reshape(-1, 50)
     assert np.all(u == u[:, :1])
     assert np.max(np.abs(h.command)) <= COMMAND_LIMIT
-    assert np.max(np.abs(h.swash)) <= inputs.winch.swash_limit
+    assert np.max(np.abs(h.swash)) <= inputs.plant.swash_limit
     # The QP's payload is the plant's: the linear model is exact on feasible sequences.
     np.testing.assert_allclose(sol.payload, h.payload, rtol=0, atol=1e-9)
     np.testing.assert_allclose(h.extra["qp_payload"], h.payload, rtol=0, atol=1e-9)
@@ -98,7 +98,7 @@ def test_oracle_beats_pd_respects_limits_and_model_is_exact(short_runs, sea):
 
 def _feasible_sequences(oracle, inputs, n_ctrl, rng, sol):
     """Feasible held sequences under the QP's model: zero, random ones and the PD's, scaled."""
-    lim = inputs.winch.swash_limit
+    lim = inputs.plant.swash_limit
     seqs = [np.zeros(n_ctrl)]
     _, _, command = _pd(inputs)
     pd_held = command[: inputs.n_steps].reshape(-1, 50).mean(axis=1)
@@ -119,7 +119,7 @@ def test_optimality_along_feasible_directions(short_runs, sea):
     tol = 1e-9 * j0 + 1e-15
     for uf in _feasible_sequences(oracle, inputs, n_ctrl, rng, sol):
         ev = oracle.evaluate(inputs, uf)
-        assert np.max(np.abs(ev["swash"])) <= inputs.winch.swash_limit + 1e-12
+        assert np.max(np.abs(ev["swash"])) <= inputs.plant.swash_limit + 1e-12
         # The oracle is no worse than any feasible sequence under the same quadrature ...
         assert ev["objective"] >= j0 - tol
         # ... nor anywhere on the segment towards it (a feasible direction, by convexity).
