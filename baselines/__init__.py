@@ -1,6 +1,7 @@
 """Classical baselines of the study (PD, LQI, MPC, SMC) and the physical-limit oracle.
 
 ``baselines.make("pd")`` builds one by name (case-insensitive); :data:`NAMES` lists them.
+``baselines.make("lqi", nominal=WinchParams(...))`` designs it on another nominal model.
 Every controller shares the interface of :mod:`baselines.base`.
 """
 
@@ -8,39 +9,49 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from ahc_env.plant import WinchParams
 from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs, episode_loop_inputs, loop_inputs
 
-
-def _pd() -> Controller:
-    from baselines.pd import PDController
-    return PDController()
-
-
-def _lqi() -> Controller:
-    from baselines.lqi import LQIController
-    return LQIController()
+# The controllers' modules are imported when one is built, not here: PD and LQI pull in
+# python-control and the oracle scipy.sparse, which cost about 1 s of start-up to every
+# ``import baselines`` (and so to every ``ahc-eval`` command) that builds none of them.
+# Measured on this machine: ``import baselines`` 0.46 s; ``import baselines.lqi`` 1.48 s,
+# ``import baselines.oracle`` 1.05 s.
+Builder = Callable[[WinchParams], Controller]
 
 
-def _smc(name: str, **config) -> Callable[[], Controller]:
-    def build() -> Controller:
+def _pd(nominal: WinchParams) -> Controller:
+    from baselines.pd import PDConfig, PDController
+    return PDController(PDConfig(), nominal)
+
+
+def _lqi(nominal: WinchParams) -> Controller:
+    from baselines.lqi import LQIConfig, LQIController
+    return LQIController(LQIConfig(), nominal)
+
+
+def _smc(name: str, **config) -> Builder:
+    def build(nominal: WinchParams) -> Controller:
         from baselines.smc import SMCConfig, SMCController
-        return SMCController(SMCConfig(**config), name=name)
+        return SMCController(SMCConfig(**config), nominal, name=name)
     return build
 
 
-def _mpc(name: str) -> Callable[[], Controller]:
-    def build() -> Controller:
+def _mpc(name: str) -> Builder:
+    def build(nominal: WinchParams) -> Controller:
         from baselines.mpc import make_mpc
-        return make_mpc(name)
+        return make_mpc(name, nominal)
     return build
 
 
-def _oracle() -> Controller:
+def _oracle(nominal: WinchParams) -> Controller:
+    # The oracle's class is to know the truth: it reads each run's true plant and has no use
+    # for a nominal model.
     from baselines.oracle import OracleController
     return OracleController()
 
 
-_REGISTRY: dict[str, Callable[[], Controller]] = {
+_REGISTRY: dict[str, Builder] = {
     "pd": _pd,
     "lqi": _lqi,
     "mpc": _mpc("mpc"),
@@ -55,12 +66,25 @@ _REGISTRY: dict[str, Callable[[], Controller]] = {
 NAMES = tuple(_REGISTRY)
 
 
-def make(name: str) -> Controller:
-    """The controller registered as ``name`` (case-insensitive), tuned as the paper did."""
+def make(name: str, nominal: WinchParams | None = None) -> Controller:
+    """The controller registered as ``name`` (case-insensitive), tuned as the paper did.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`NAMES`.
+    nominal : WinchParams, optional
+        The model the controller designs on (default: the paper's winch, ``WinchParams()``).
+        The oracle ignores it: it knows each run's true plant.
+    """
     key = str(name).lower()
     if key not in _REGISTRY:
         raise ValueError(f"unknown controller {name!r}; valid names: {', '.join(NAMES)}")
-    return _REGISTRY[key]()
+    if nominal is None:
+        nominal = WinchParams()
+    elif not isinstance(nominal, WinchParams):
+        raise ValueError(f"nominal must be a WinchParams or None, got {type(nominal).__name__}")
+    return _REGISTRY[key](nominal)
 
 
 __all__ = ["COMMAND_LIMIT", "Controller", "LoopHistory", "LoopInputs", "NAMES", "episode_loop_inputs",

@@ -16,12 +16,12 @@ derivatives, the previewed reference). They get it through one documented channe
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
 from ahc_env.envs.episode import Episode
-from ahc_env.plant import WinchParams
+from ahc_env.plant import WinchParams, discretize
 from ahc_env.sea.record import MAX_DERIVATIVE, SampledSignal
 
 #: Limit on every baseline's command ``|u_p|``: the authors clipped controller outputs at 200.
@@ -51,7 +51,8 @@ class LoopInputs:
     plant : WinchParams
         The scenario's true winch, for the simulation only. A controller designs on its own
         nominal model (``Controller.nominal``) and never reads this; only the oracle, whose
-        class is to know the truth, may.
+        class is to know the truth, may. The closed loops simulate it through
+        :func:`simulated_plant`, the one place that reads it for them.
     """
 
     dt_s: float
@@ -73,6 +74,27 @@ class LoopInputs:
         if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
             raise ValueError(f"control period {period_s} s is not a whole multiple of the plant step {self.dt_s} s")
         return int(round(ratio))
+
+
+class PlantKernel(NamedTuple):
+    """What a compiled closed loop needs to simulate the true plant (and nothing to design on)."""
+
+    #: ``WinchDiscretization.coef`` of the true winch at the plant step, for
+    #: :func:`ahc_env.plant.step_inplace_nb`.
+    coef: np.ndarray
+    #: The true swash end stop (normalised), for counting plant steps beyond it.
+    swash_limit: float
+
+
+def simulated_plant(inputs: LoopInputs) -> PlantKernel:
+    """The true plant of ``inputs`` discretised at its plant step, for the simulation only.
+
+    The one reader of ``inputs.plant`` in the controllers' closed loops: a controller designs on
+    its ``nominal`` model and hands this to the shared kernel (tests check that nothing else
+    in a non-oracle controller reads the truth).
+    """
+    plant = inputs.plant
+    return PlantKernel(discretize(plant, inputs.dt_s).coef, float(plant.swash_limit))
 
 
 def bare_reference(net_heave: SampledSignal, dt_s: float, duration_s: float) -> np.ndarray:
@@ -158,16 +180,20 @@ class LoopHistory:
 
 
 class Controller:
-    """Base of the classical controllers: a name, a control period, what it knows, a config.
+    """Base of the classical controllers: a name, a control period, what it knows, a model.
 
-    Subclasses implement :meth:`run`; :meth:`predict` serves the ones whose law needs only
-    the env's observation.
+    ``nominal`` is the controller's own model of the winch (the paper's by default; each
+    controller takes ``nominal=`` in its constructor): gains, QPs and model inversions are
+    designed on it, never on the scenario's true plant ``LoopInputs.plant``, which the closed
+    loop only simulates. Subclasses implement :meth:`run`; :meth:`predict` serves the ones
+    whose law needs only the env's observation.
     """
 
     name: ClassVar[str] = ""
     knowledge: ClassVar[str] = "causal"
     control_dt: float = 1e-3
     preview_s: float = 0.0
+    nominal: WinchParams = WinchParams()
 
     def reset(self) -> None:
         """Forget the controller's internal state (filters, integrators, warm starts)."""

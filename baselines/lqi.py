@@ -30,9 +30,9 @@ class LQIConfig:
     command_limit: float = COMMAND_LIMIT
 
 
-def augmented_system(params: WinchParams = WinchParams()) -> tuple[np.ndarray, np.ndarray]:
-    """``A_aug`` (5x5) and ``B_aug`` (5x1) of the integral-augmented plant (eq. 26)."""
-    ss = state_space(params)
+def augmented_system(model: WinchParams = WinchParams()) -> tuple[np.ndarray, np.ndarray]:
+    """``A_aug`` (5x5) and ``B_aug`` (5x1) of the integral-augmented winch ``model`` (eq. 26)."""
+    ss = state_space(model)
     a = np.zeros((5, 5))
     a[:4, :4] = ss.A
     a[4, :4] = -ss.C
@@ -41,24 +41,25 @@ def augmented_system(params: WinchParams = WinchParams()) -> tuple[np.ndarray, n
     return a, b
 
 
-def lqi_gain(config: LQIConfig = LQIConfig(), params: WinchParams = WinchParams()) -> np.ndarray:
-    """State-feedback gain ``K`` (5,) of ``u = -K [x; xi]`` from ``control.lqr``."""
-    a, b = augmented_system(params)
+def lqi_gain(config: LQIConfig = LQIConfig(), model: WinchParams = WinchParams()) -> np.ndarray:
+    """State-feedback gain ``K`` (5,) of ``u = -K [x; xi]`` from ``control.lqr`` on ``model``."""
+    a, b = augmented_system(model)
     k, _, _ = control.lqr(a, b, np.diag(config.q_diag), np.array([[config.r]]))
     return np.asarray(k).reshape(5)
 
 
 class LQIController(Controller):
-    """The paper's LQI; gains computed at construction for the given plant."""
+    """The paper's LQI; its gain ``K`` is designed at construction on ``nominal`` (the true
+    plant of a run is simulated, never read)."""
 
     name = "lqi"
     knowledge = "causal"
 
-    def __init__(self, config: LQIConfig = LQIConfig(), params: WinchParams = WinchParams()) -> None:
+    def __init__(self, config: LQIConfig = LQIConfig(), nominal: WinchParams = WinchParams()) -> None:
         self.config = config
-        self.params = params
-        self.gain = lqi_gain(config, params)
+        self.nominal = nominal
+        self.gain = lqi_gain(config, nominal)
+        self.law_params = self.gain  # the compiled law's parameters: K itself
 
     def run(self, inputs: LoopInputs) -> LoopHistory:
-        # Gains are designed for the nominal plant (a controller does not know the true payload).
-        return run_law(LAW_LQI, self.gain, inputs, command_limit=self.config.command_limit)
+        return run_law(LAW_LQI, self.law_params, inputs, command_limit=self.config.command_limit)

@@ -32,17 +32,12 @@ The three configurations (:data:`CONFIGS`, :func:`make_mpc`):
 * ``mpc-tuned``: a preview MPC tuned here as the strongest classical baseline (see
   :data:`TUNED` for the weights and why; it previews 4 s, the paper's MPC 1 s).
 
-The QP solver
--------------
-The QP is condensed to the ``Nc`` moves (``H`` constant, ``g`` and the bounds affine in the state,
-the reference and ``u_{-1}``) and solved exactly (to round-off) by the dual active-set method of
-Goldfarb & Idnani (1983) in numba (:func:`solve_qp_nb`): it starts from the unconstrained minimum,
-adds the most violated constraint, takes the dual/primal steps in the metric of ``H`` and drops
-constraints whose multipliers would turn negative. ``H`` is positive definite (``p > 0`` or
-``r > 0``), so it needs no phase 1 and ends in a handful of iterations: with 4 moves and 48
-constraints a solve takes about a microsecond. The projections use a Householder QR of the active
-normals (recomputed per iteration; at most ``Nc`` of them), not normal equations, because the
-swash rows of neighbouring steps are nearly parallel. Tests compare it with Clarabel.
+The QP
+------
+The QP is condensed to the ``Nc`` moves (:func:`condense`: ``H`` constant, ``g`` and the bounds
+affine in the state, the reference and ``u_{-1}``) and solved exactly (to round-off) by the dual
+active-set solver of :mod:`baselines.qp`. It is built once, on the controller's own nominal
+model (``MPCController.nominal``), never on the scenario's true plant.
 
 The closed loop (:meth:`MPCController.run`) is compiled as one numba function: the plant
 (:func:`ahc_env.plant.step_inplace_nb`, 1 ms) and the MPC every ``Ts``; each solve is timed with
@@ -59,8 +54,8 @@ import numpy as np
 
 from ahc_env.numba_intrinsics import monotonic_ns
 from ahc_env.plant import WinchParams, discretize, step_inplace_nb
-
-from .base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
+from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs, simulated_plant
+from baselines.qp import QP_OK, solve_qp_nb
 
 __all__ = [
     "MPCConfig",
@@ -72,15 +67,8 @@ __all__ = [
     "TUNED",
     "make_mpc",
     "condense",
-    "solve_qp",
-    "solve_qp_nb",
+    "simulate_mpc_nb",
 ]
-
-# Status codes of solve_qp_nb.
-QP_OK = 0
-QP_INFEASIBLE = 1
-QP_MAX_ITER = 2
-
 
 @dataclass(frozen=True)
 class MPCConfig:
@@ -108,7 +96,7 @@ class MPCConfig:
         ``|u| <= command_limit`` on every move (the authors clipped at 200).
     swash_limit : float or None
         ``|x_p| <= swash_limit`` on the predicted states; ``None``: the plant's own
-        ``WinchParams.swash_limit``.
+        ``WinchParams.swash_limit`` of the controller's nominal model.
     """
 
     name: str = "mpc"
@@ -222,9 +210,9 @@ class CondensedQP:
         return self.H, g, self.G, self.h0 + self.hx * x0[0]
 
 
-def condense(config: MPCConfig, params: WinchParams = WinchParams()) -> CondensedQP:
-    """Build the condensed QP of ``config`` for the winch ``params`` (exact ZOH at ``Ts``)."""
-    disc = discretize(params, config.Ts)
+def condense(config: MPCConfig, model: WinchParams = WinchParams()) -> CondensedQP:
+    """Build the condensed QP of ``config`` on the winch ``model`` (exact ZOH at ``Ts``)."""
+    disc = discretize(model, config.Ts)
     Ad = np.array(disc.Ad)
     Bu = np.array(disc.Bd_u)
     Np, Nc = config.Np, config.Nc
@@ -252,7 +240,7 @@ def condense(config: MPCConfig, params: WinchParams = WinchParams()) -> Condense
     Fr = qw * Gam_y.T
 
     lim_u = float(config.command_limit)
-    lim_p = float(params.swash_limit if config.swash_limit is None else config.swash_limit)
+    lim_p = float(model.swash_limit if config.swash_limit is None else config.swash_limit)
     eye = np.eye(Nc)
     G = np.vstack([eye, -eye, np.stack([Gam_p, -Gam_p], axis=1).reshape(2 * Np, Nc)])
     h0 = np.concatenate([np.full(2 * Nc, lim_u), np.full(2 * Np, lim_p)])
@@ -276,217 +264,21 @@ def condense(config: MPCConfig, params: WinchParams = WinchParams()) -> Condense
 
 
 # ----------------------------------------------------------------------------------------------
-# Goldfarb-Idnani dual active-set solver (numba)
-# ----------------------------------------------------------------------------------------------
-
-
-@numba.njit(cache=True)
-def _project(Gt, active, k, v, w, rr, qr, diag):
-    """Split ``v`` (transformed normal) against the span of the ``k`` active transformed normals.
-
-    Householder QR of ``N = [Gt[active[0]], ..., Gt[active[k-1]]]`` (n x k) in ``qr``; on return
-    ``w = v - N N^+ v`` (component orthogonal to the span) and ``rr = N^+ v`` (coefficients),
-    i.e. ``v = N rr + w``.
-    """
-    n = v.shape[0]
-    # qr[:n, :k] <- N, then reduced in place: R above the diagonal (its diagonal in ``diag``),
-    # the Householder vectors on and below it, their squared norms in row n.
-    for j in range(k):
-        for i in range(n):
-            qr[i, j] = Gt[active[j], i]
-    for i in range(n):
-        w[i] = v[i]
-    for j in range(k):
-        # Householder on column j, rows j..n-1
-        sigma = 0.0
-        for i in range(j, n):
-            sigma += qr[i, j] * qr[i, j]
-        norm = math.sqrt(sigma)
-        alpha = -norm if qr[j, j] >= 0.0 else norm
-        diag[j] = alpha
-        # Householder vector v = x - alpha e_1, ||v||^2 = sigma - 2 alpha x_j + alpha^2
-        vnorm2 = sigma - 2.0 * alpha * qr[j, j] + alpha * alpha
-        qr[j, j] -= alpha
-        qr[n, j] = vnorm2
-        if vnorm2 <= 0.0:  # zero column (cannot happen: the normals are nonzero)
-            continue
-        # apply I - 2 v v' / ||v||^2 to the remaining columns and to w
-        for c in range(j + 1, k):
-            s = 0.0
-            for i in range(j, n):
-                s += qr[i, j] * qr[i, c]
-            s *= 2.0 / vnorm2
-            for i in range(j, n):
-                qr[i, c] -= s * qr[i, j]
-        s = 0.0
-        for i in range(j, n):
-            s += qr[i, j] * w[i]
-        s *= 2.0 / vnorm2
-        for i in range(j, n):
-            w[i] -= s * qr[i, j]
-    # now w = Q^T v ; coefficients: R rr = (Q^T v)[:k]
-    for j in range(k - 1, -1, -1):
-        s = w[j]
-        for c in range(j + 1, k):
-            s -= qr[j, c] * rr[c]
-        rr[j] = s / diag[j]
-    # orthogonal part: Q [0; (Q^T v)[k:]]
-    for j in range(k):
-        w[j] = 0.0
-    for j in range(k - 1, -1, -1):
-        vnorm2 = qr[n, j]
-        if vnorm2 <= 0.0:
-            continue
-        s = 0.0
-        for i in range(j, n):
-            s += qr[i, j] * w[i]
-        s *= 2.0 / vnorm2
-        for i in range(j, n):
-            w[i] -= s * qr[i, j]
-
-
-@numba.njit(cache=True)
-def solve_qp_nb(J, G, Gt, h, g, x, lam, active, work, max_iter):
-    """Solve ``min 0.5 x'Hx + g'x  s.t.  G x <= h`` (Goldfarb-Idnani), ``H^{-1} = J J'``.
-
-    Parameters
-    ----------
-    J : (n, n)      ``L^{-T}`` with ``H = L L^T``.
-    G : (m, n)      constraint normals (rows; best scaled to unit norm).
-    Gt : (m, n)     ``G @ J`` (rows ``L^{-1} G_i``).
-    h : (m,)        bounds.
-    g : (n,)        linear term.
-    x : (n,)        out: the minimiser.
-    lam : (m,)      out: multipliers (``>= 0``, zero off the active set).
-    active : (n,) int64   out: indices of the active constraints (first ``n_active``).
-    work : (n + 1, n + 5) float64 scratch.
-    max_iter : int  cap on the iterations (adds plus drops).
-
-    Returns
-    -------
-    (status, n_active, iterations): status 0 solved, 1 infeasible, 2 iteration cap.
-    """
-    n = J.shape[0]
-    m = G.shape[0]
-    qr = work[:, :n]
-    v = work[:n, n]
-    w = work[:n, n + 1]
-    rr = work[:n, n + 2]
-    diag = work[:n, n + 3]
-    z = work[:n, n + 4]
-    # unconstrained minimum x = -J J' g
-    for i in range(n):
-        s = 0.0
-        for j in range(n):
-            s += J[j, i] * g[j]
-        w[i] = s
-    for i in range(n):
-        s = 0.0
-        for j in range(n):
-            s += J[i, j] * w[j]
-        x[i] = -s
-    for i in range(m):
-        lam[i] = 0.0
-    k = 0
-    it = 0
-    while True:
-        # most violated constraint
-        p = -1
-        worst = 0.0
-        for i in range(m):
-            s = -h[i]
-            for j in range(n):
-                s += G[i, j] * x[j]
-            tol = 1e-12 * (1.0 + abs(h[i]))
-            if s > tol and s > worst and lam[i] == 0.0:
-                worst = s
-                p = i
-        if p < 0:
-            return QP_OK, k, it
-        lam_p = 0.0
-        while True:
-            it += 1
-            if it > max_iter:
-                return QP_MAX_ITER, k, it
-            for i in range(n):
-                v[i] = Gt[p, i]
-            _project(Gt, active, k, v, w, rr, qr, diag)
-            wn2 = 0.0
-            for i in range(n):
-                wn2 += w[i] * w[i]
-            # primal direction z = J w ; violation of p falls at rate wn2 per unit step
-            vn2 = 0.0
-            for i in range(n):
-                vn2 += v[i] * v[i]
-            t2 = np.inf
-            if wn2 > 1e-24 * vn2:
-                s = -h[p]
-                for j in range(n):
-                    s += G[p, j] * x[j]
-                t2 = max(s, 0.0) / wn2
-            t1 = np.inf
-            drop = -1
-            for j in range(k):
-                if rr[j] > 0.0:
-                    ratio = lam[active[j]] / rr[j]
-                    if ratio < t1:
-                        t1 = ratio
-                        drop = j
-            if t2 == np.inf and t1 == np.inf:
-                return QP_INFEASIBLE, k, it
-            t = min(t1, t2)
-            for j in range(k):
-                lam[active[j]] -= t * rr[j]
-            lam_p += t
-            if t2 < np.inf:
-                for i in range(n):
-                    s = 0.0
-                    for j in range(n):
-                        s += J[i, j] * w[j]
-                    z[i] = s
-                for i in range(n):
-                    x[i] -= t * z[i]
-            if t2 <= t1:
-                lam[p] = lam_p
-                active[k] = p
-                k += 1
-                break
-            # partial step: drop the blocking constraint and try p again
-            lam[active[drop]] = 0.0
-            for j in range(drop, k - 1):
-                active[j] = active[j + 1]
-            k -= 1
-
-
-def solve_qp(H, g, G, h, max_iter: int = 200):
-    """Convenience wrapper of :func:`solve_qp_nb` for arbitrary ``(H, g, G, h)``.
-
-    Returns ``(x, lam, status, iterations)``; rows of ``G`` are used as given.
-    """
-    H = np.asarray(H, dtype=float)
-    G = np.ascontiguousarray(G, dtype=float)
-    n = H.shape[0]
-    L = np.linalg.cholesky(0.5 * (H + H.T))
-    J = np.ascontiguousarray(np.linalg.solve(L, np.eye(n)).T)
-    Gt = np.ascontiguousarray(G @ J)
-    x = np.empty(n)
-    lam = np.empty(G.shape[0])
-    active = np.zeros(n, dtype=np.int64)
-    work = np.zeros((n + 1, n + 5))
-    status, _, it = solve_qp_nb(J, G, Gt, np.ascontiguousarray(h, dtype=float),
-                                np.ascontiguousarray(g, dtype=float), x, lam, active, work, max_iter)
-    return x, lam, int(status), int(it)
-
-
-# ----------------------------------------------------------------------------------------------
 # Closed loop (numba)
 # ----------------------------------------------------------------------------------------------
 
 
 @numba.njit(cache=True)
-def _closed_loop(ref, noise, dist, steps_per, n_p, preview, Fx, Fr, r_w, J, G, Gt, h0, hx,
-                 lim_p, command, swash, rope, solve_ns, iters, status, n_active, pred_viol,
-                 kernel_args):
+def simulate_mpc_nb(ref, noise, dist, steps_per, n_p, preview, Fx, Fr, r_w, J, G, Gt, h0, hx,
+                    plant_swash_limit, command, swash, rope, solve_ns, iters, status, n_active,
+                    pred_viol, plant_coef):
+    """The MPC closed loop: the true plant (``plant_coef``) every plant step, a QP every ``Ts``.
+
+    ``Fx .. hx`` are the condensed QP (:class:`CondensedQP`, the controller's model);
+    ``plant_coef`` and ``plant_swash_limit`` are the simulated (true) plant's, used only to
+    step it and to count its steps beyond the end stop (returned). ``command .. pred_viol`` are
+    filled in place (per plant instant, per MPC update).
+    """
     n = dist.shape[0]
     nc = J.shape[0]
     m = G.shape[0]
@@ -538,7 +330,7 @@ def _closed_loop(ref, noise, dist, steps_per, n_p, preview, Fx, Fr, r_w, J, G, G
                     s += G[i, j] * U[j]
                 worst = max(worst, s)
             pred_viol[k_mpc] = worst
-            if st == 0:
+            if st == QP_OK:
                 u = U[0]
             else:
                 # No certified solution (never seen): keep the swash where it is (always feasible).
@@ -548,8 +340,8 @@ def _closed_loop(ref, noise, dist, steps_per, n_p, preview, Fx, Fr, r_w, J, G, G
         command[k] = u
         swash[k] = x[0]
         rope[k] = x[3]
-        step_inplace_nb(x, u, dist[k], *kernel_args)
-        if abs(x[0]) > lim_p:
+        step_inplace_nb(x, u, dist[k], plant_coef)
+        if abs(x[0]) > plant_swash_limit:
             plant_viol += 1
     command[n] = command[n - 1] if n > 0 else 0.0
     swash[n] = x[0]
@@ -564,28 +356,33 @@ class MPCController(Controller):
     ----------
     config : MPCConfig or str
         A configuration or the name of one in :data:`CONFIGS`.
+    nominal : WinchParams
+        The model the QP is built on (the paper's winch by default); the simulated plant is the
+        run's ``inputs.plant``, which the controller never reads.
     """
 
-    def __init__(self, config: MPCConfig | str = PAPER):
+    def __init__(self, config: MPCConfig | str = PAPER, nominal: WinchParams = WinchParams()):
         if isinstance(config, str):
             if config not in CONFIGS:
                 _unknown(config)
             config = CONFIGS[config]
         self.config = config
+        self.nominal = nominal
         self.name = config.name
         self.knowledge = config.knowledge
         self.control_dt = config.Ts
         self.preview_s = config.preview_s
-        self._qp_cache: dict[WinchParams, CondensedQP] = {}
+        self._qp: CondensedQP | None = None
 
     def __repr__(self) -> str:
-        return f"MPCController({self.config!r})"
+        return f"MPCController({self.config!r}, nominal={self.nominal!r})"
 
-    def qp(self, params: WinchParams = WinchParams()) -> CondensedQP:
-        """The condensed QP for the winch ``params`` (built once per parameter set)."""
-        if params not in self._qp_cache:
-            self._qp_cache[params] = condense(self.config, params)
-        return self._qp_cache[params]
+    @property
+    def qp(self) -> CondensedQP:
+        """The condensed QP on :attr:`nominal` (built on first use)."""
+        if self._qp is None:
+            self._qp = condense(self.config, self.nominal)
+        return self._qp
 
     def reset(self) -> None:
         """Stateless between runs (each run starts from rest with ``u_{-1} = 0``)."""
@@ -600,13 +397,11 @@ class MPCController(Controller):
         a predicted constraint by more than 1e-9, plus plant steps with ``|x_p|`` beyond the stop.
         """
         cfg = self.config
-        params = inputs.plant
-        qp = self.qp(params)
+        qp = self.qp
         steps_per = inputs.steps_per(cfg.Ts)
         n = inputs.n_steps
         n_mpc = (n + steps_per - 1) // steps_per
-        disc = discretize(params, inputs.dt_s)
-        lim_p = float(params.swash_limit)
+        plant = simulated_plant(inputs)
         command = np.empty(n + 1)
         swash = np.empty(n + 1)
         rope = np.empty(n + 1)
@@ -615,12 +410,11 @@ class MPCController(Controller):
         status = np.zeros(n_mpc, dtype=np.int64)
         n_active = np.zeros(n_mpc, dtype=np.int64)
         pred_viol = np.zeros(n_mpc)
-        plant_viol = _closed_loop(
+        plant_viol = simulate_mpc_nb(
             np.ascontiguousarray(inputs.reference[0]), np.ascontiguousarray(inputs.noise),
             np.ascontiguousarray(inputs.disturbance), steps_per, cfg.Np, cfg.preview,
-            qp.Fx, qp.Fr, qp.r_weight, qp.J, qp.G, qp.Gt, qp.h0, qp.hx, lim_p,
-            command, swash, rope, solve_ns, iters, status, n_active, pred_viol,
-            tuple(disc.kernel_args()),
+            qp.Fx, qp.Fr, qp.r_weight, qp.J, qp.G, qp.Gt, qp.h0, qp.hx, plant.swash_limit,
+            command, swash, rope, solve_ns, iters, status, n_active, pred_viol, plant.coef,
         )
         violations = int(np.count_nonzero(pred_viol > 1e-9)) + int(plant_viol)
         extra = {
@@ -638,8 +432,8 @@ def _unknown(name: str):
     raise ValueError(f"unknown MPC configuration {name!r}; known: {', '.join(CONFIGS)}")
 
 
-def make_mpc(name: str) -> MPCController:
-    """One of the named MPCs: ``"mpc"``, ``"mpc-causal"`` or ``"mpc-tuned"``."""
+def make_mpc(name: str, nominal: WinchParams = WinchParams()) -> MPCController:
+    """One of the named MPCs (``"mpc"``, ``"mpc-causal"`` or ``"mpc-tuned"``) on ``nominal``."""
     if name not in CONFIGS:
         _unknown(name)
-    return MPCController(CONFIGS[name])
+    return MPCController(CONFIGS[name], nominal)

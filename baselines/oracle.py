@@ -75,7 +75,7 @@ import scipy.sparse as sp
 from ahc_env.metrics import SCORE_WINDOW_S, window_mask
 from ahc_env.plant import discretize, step_inplace_nb
 
-from .base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
+from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
 
 __all__ = ["OracleConfig", "OracleSolution", "OracleController"]
 
@@ -377,6 +377,11 @@ class _Problem:
 
 class OracleController(Controller):
     """Full-preview optimum on a record under the plant's limits (the physical limit).
+
+    The one policy classed ``oracle``, and so the one allowed to read the truth: it designs its
+    QP on each run's true plant ``inputs.plant`` (and knows the whole record, disturbance
+    included). Every other controller designs on its ``nominal`` model; this one has none
+    (the base class's default is unused).
 
     Parameters
     ----------

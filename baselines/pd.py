@@ -13,7 +13,7 @@ import numpy as np
 
 from ahc_env.plant import WinchParams, state_space
 from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
-from baselines.closed_loop import LAW_PD, run_law
+from baselines.closed_loop import LAW_PD, PD_KD, PD_KP, PD_SIZE, PD_TF, run_law
 
 
 @dataclass(frozen=True)
@@ -32,9 +32,9 @@ def pd_transfer_function(config: PDConfig = PDConfig()) -> control.TransferFunct
     return config.kp + config.kd * s / (config.tf * s + 1)
 
 
-def plant_transfer_function(params: WinchParams = WinchParams()) -> control.TransferFunction:
-    """``G(s) = C (sI - A)^-1 B`` from command to rope length (eqs. 13-15)."""
-    ss = state_space(params)
+def plant_transfer_function(model: WinchParams = WinchParams()) -> control.TransferFunction:
+    """``G(s) = C (sI - A)^-1 B`` of the winch ``model`` from command to rope length (eqs. 13-15)."""
+    ss = state_space(model)
     return control.ss2tf(control.ss(ss.A, ss.B.reshape(4, 1), ss.C.reshape(1, 4), 0))
 
 
@@ -49,9 +49,9 @@ class LoopAnalysis:
     peak_sensitivity: float
 
 
-def loop_analysis(config: PDConfig = PDConfig(), params: WinchParams = WinchParams()) -> LoopAnalysis:
-    """Gain and phase margins, crossover and ``max |S|`` of the PD loop (python-control)."""
-    loop = pd_transfer_function(config) * plant_transfer_function(params)
+def loop_analysis(config: PDConfig = PDConfig(), model: WinchParams = WinchParams()) -> LoopAnalysis:
+    """Gain and phase margins, crossover and ``max |S|`` of the PD loop on ``model`` (python-control)."""
+    loop = pd_transfer_function(config) * plant_transfer_function(model)
     gm, pm, wpc, wgc = control.margin(loop)
     w = np.logspace(-2, 3, 4000)
     sens = control.feedback(1, loop)
@@ -59,15 +59,31 @@ def loop_analysis(config: PDConfig = PDConfig(), params: WinchParams = WinchPara
     return LoopAnalysis(float(gm), float(pm), float(wgc), float(wpc), float(mag.max()))
 
 
+def pd_law_params(config: PDConfig = PDConfig()) -> np.ndarray:
+    """The compiled PD law's parameters ``[Kp, Kd, Tf]`` (layout of :mod:`baselines.closed_loop`)."""
+    out = np.empty(PD_SIZE)
+    out[[PD_KP, PD_KD, PD_TF]] = config.kp, config.kd, config.tf
+    return out
+
+
 class PDController(Controller):
-    """The paper's PD, continuous time, run at the plant step (1 kHz in the study setup)."""
+    """The paper's PD, continuous time, run at the plant step (1 kHz in the study setup).
+
+    Its law uses no model; ``nominal`` is only the model of its loop analysis
+    (:meth:`loop_analysis`).
+    """
 
     name = "pd"
     knowledge = "causal"
 
-    def __init__(self, config: PDConfig = PDConfig()) -> None:
+    def __init__(self, config: PDConfig = PDConfig(), nominal: WinchParams = WinchParams()) -> None:
         self.config = config
+        self.nominal = nominal
+        self.law_params = pd_law_params(config)
+
+    def loop_analysis(self) -> LoopAnalysis:
+        """Margins of this PD's loop on its nominal model."""
+        return loop_analysis(self.config, self.nominal)
 
     def run(self, inputs: LoopInputs) -> LoopHistory:
-        c = self.config
-        return run_law(LAW_PD, np.array([c.kp, c.kd, c.tf]), inputs, command_limit=c.command_limit)
+        return run_law(LAW_PD, self.law_params, inputs, command_limit=self.config.command_limit)

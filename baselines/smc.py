@@ -22,7 +22,7 @@ import numpy as np
 
 from ahc_env.plant import WinchParams, state_space
 from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
-from baselines.closed_loop import LAW_SMC, run_law
+from baselines.closed_loop import LAW_SMC, run_law, smc_law_params
 
 
 @dataclass(frozen=True)
@@ -42,9 +42,10 @@ class SMCConfig:
             raise ValueError(f"derivatives must be 'exact' or 'finite-difference', got {self.derivatives!r}")
 
 
-def output_derivative_rows(params: WinchParams = WinchParams()) -> np.ndarray:
-    """``[C, C A, C A^2, C A^3, C A^4]`` (5x4): ``y^(i) = C A^i x`` below the relative degree."""
-    ss = state_space(params)
+def output_derivative_rows(model: WinchParams = WinchParams()) -> np.ndarray:
+    """``[C, C A, C A^2, C A^3, C A^4]`` (5x4) of the winch ``model``: ``y^(i) = C A^i x`` below
+    the relative degree."""
+    ss = state_space(model)
     rows, row = [], np.asarray(ss.C, dtype=float)
     for _ in range(5):
         rows.append(row)
@@ -74,22 +75,23 @@ class SMCController(Controller):
 
     With exact derivatives it is classed ``preview``: no sensor measures the reference's third
     and fourth derivatives, so a real vessel needs a motion predictor to supply them. The
-    finite-difference variant uses only the record's samples up to now: ``causal``.
+    finite-difference variant uses only the record's samples up to now: ``causal``. The model
+    rows ``C A^i`` and the divisor ``C A^3 B`` come from ``nominal``, never from a run's plant.
     """
 
-    def __init__(self, config: SMCConfig = SMCConfig(), params: WinchParams = WinchParams(),
+    def __init__(self, config: SMCConfig = SMCConfig(), nominal: WinchParams = WinchParams(),
                  name: str = "smc") -> None:
         self.config = config
+        self.nominal = nominal
         self.name = name
         self.knowledge = "causal" if config.derivatives == "finite-difference" else "preview"
-        rows = output_derivative_rows(params)
-        ss = state_space(params)
-        ca3b = float(rows[3] @ ss.B)
+        rows = output_derivative_rows(nominal)
+        ca3b = float(rows[3] @ state_space(nominal).B)
         divisor = ca3b if config.divide_by_ca3b else 1.0
-        self.params = np.concatenate([[config.k, config.kp, config.alpha, divisor], rows.reshape(-1)])
+        self.law_params = smc_law_params(config.k, config.kp, config.alpha, divisor, rows)
 
     def run(self, inputs: LoopInputs) -> LoopHistory:
         reference = None
         if self.config.derivatives == "finite-difference":
             reference = finite_difference_derivatives(inputs.reference[0], inputs.dt_s, self.config.fd_sample_s)
-        return run_law(LAW_SMC, self.params, inputs, reference, self.config.command_limit)
+        return run_law(LAW_SMC, self.law_params, inputs, reference, self.config.command_limit)

@@ -22,8 +22,8 @@ from baselines.mpc import (
     MPCController,
     condense,
     make_mpc,
-    solve_qp,
 )
+from baselines.qp import QP_OK, solve_qp
 
 PAPER_MODERATE_PCT = 92.38  # Table 5
 
