@@ -5,6 +5,7 @@ from __future__ import annotations
 import control
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 import baselines
 from ahc_env.metrics import score
@@ -13,7 +14,14 @@ from ahc_env.sea import SampledSignal
 from baselines.base import loop_inputs
 from baselines.closed_loop import LAW_LQI, LAW_PD, run_law
 from baselines.lqi import PAPER_GAIN, LQIController, augmented_system, lqi_gain
-from baselines.pd import PDConfig, PDController, loop_analysis, pd_transfer_function, plant_transfer_function
+from baselines.pd import (
+    PDConfig,
+    PDController,
+    loop_analysis,
+    pd_law_params,
+    pd_transfer_function,
+    plant_transfer_function,
+)
 from baselines.smc import SMCConfig, SMCController, finite_difference_derivatives, output_derivative_rows
 
 
@@ -48,12 +56,35 @@ def test_pd_loop_analysis_matches_expected_margins():
     assert la.crossover_rad_s == pytest.approx(6.3, abs=0.1)
     assert la.gain_margin == pytest.approx(4.4, abs=0.1)
     assert la.phase_margin_deg == pytest.approx(74, abs=1.0)
-    # S + T = 1 and the sensitivity peak is modest (Fig. 8)
-    loop = pd_transfer_function() * plant_transfer_function()
-    s, t = control.feedback(1, loop), control.feedback(loop, 1)
-    w = np.logspace(-1, 2, 50)
-    np.testing.assert_allclose(s(1j * w) + t(1j * w), 1.0, atol=1e-9)
-    assert 1.0 < la.peak_sensitivity < 2.0
+    assert 1.0 < la.peak_sensitivity < 2.0  # the sensitivity peak is modest (Fig. 8)
+
+
+def _loop_response(w):
+    """``L(jw) = C(jw) G(jw)`` straight from the state space, without python-control."""
+    ss, c = state_space(WinchParams()), PDConfig()
+    g = np.array([ss.C @ np.linalg.solve(1j * wi * np.eye(4) - ss.A, ss.B) for wi in w])
+    return (c.kp + c.kd * 1j * w / (c.tf * 1j * w + 1)) * g
+
+
+def test_pd_loop_analysis_against_its_own_frequency_response():
+    # Margins, crossovers and the sensitivity peak of loop_analysis (python-control's margin
+    # on the transfer functions) against root-finding on L(jw) computed from (A, B, C).
+    la = loop_analysis()
+    wgc = brentq(lambda w: abs(_loop_response(np.array([w]))[0]) - 1.0, 1.0, 50.0, xtol=1e-12)
+    assert la.crossover_rad_s == pytest.approx(wgc, rel=1e-6)
+    assert la.phase_margin_deg == pytest.approx(180.0 + np.degrees(np.angle(_loop_response(np.array([wgc]))[0])),
+                                                abs=1e-4)
+    # phase crossover: Im L = 0 with Re L < 0 (the phase passes -180 deg)
+    wpc = brentq(lambda w: _loop_response(np.array([w]))[0].imag, la.crossover_rad_s, 1e3, xtol=1e-12)
+    assert _loop_response(np.array([wpc]))[0].real < 0
+    assert la.phase_crossover_rad_s == pytest.approx(wpc, rel=1e-6)
+    assert la.gain_margin == pytest.approx(1.0 / abs(_loop_response(np.array([wpc]))[0]), rel=1e-6)
+    w = np.logspace(-2, 3, 4000)
+    loop = _loop_response(w)
+    assert la.peak_sensitivity == pytest.approx(np.max(np.abs(1.0 / (1.0 + loop))), rel=1e-9)
+    # the closed loop T = L / (1 + L) python-control builds, against the hand-made one
+    t_cl = control.feedback(pd_transfer_function() * plant_transfer_function(), 1)
+    np.testing.assert_allclose(t_cl(1j * w), loop / (1.0 + loop), rtol=1e-6)
 
 
 def test_plant_transfer_function_high_frequency_gain_is_ca3b():
@@ -125,9 +156,9 @@ def test_smc_uses_model_derivatives():
 
 def test_command_limit_changes_tables_by_under_a_tenth_of_a_point(full_inputs):
     inputs = full_inputs["moderate"]
-    for law, params in ((LAW_PD, np.array([5.86, 5.46, 0.03])), (LAW_LQI, lqi_gain())):
-        limited = _pct(run_law(law, params, inputs, command_limit=200.0))
-        free = _pct(run_law(law, params, inputs, command_limit=np.inf))
+    for law, law_params in ((LAW_PD, pd_law_params()), (LAW_LQI, lqi_gain())):
+        limited = _pct(run_law(law, law_params, inputs, command_limit=200.0))
+        free = _pct(run_law(law, law_params, inputs, command_limit=np.inf))
         assert abs(limited - free) < 0.1
 
 
@@ -150,3 +181,19 @@ def test_registry_names_and_errors():
     with pytest.raises(ValueError, match="derivatives"):
         SMCConfig(derivatives="spline")
     assert PDConfig().tf == 0.03
+
+
+def test_run_law_holds_a_sampled_law_and_refuses_bad_arguments(records):
+    inputs = loop_inputs(records["slight"], WinchParams(), 1e-3, 10.0)
+    gains = pd_law_params()
+    held = run_law(LAW_PD, gains, inputs, steps_per=50)
+    blocks = held.command[:-1].reshape(-1, 50)
+    assert np.all(blocks == blocks[:, :1]) and not np.array_equal(held.rope, run_law(LAW_PD, gains, inputs).rope)
+    with pytest.raises(ValueError, match="steps_per"):
+        run_law(LAW_PD, gains, inputs, steps_per=0)
+    with pytest.raises(ValueError, match="law_params must have shape"):
+        run_law(LAW_LQI, gains, inputs)
+    with pytest.raises(ValueError, match="law must be one of"):
+        run_law(7, gains, inputs)
+    with pytest.raises(ValueError, match="nominal must be a WinchParams"):
+        baselines.make("lqi", nominal={"payload_mass_kg": 500.0})
