@@ -13,10 +13,11 @@ from ahc_env.plant import WinchParams
 from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs, episode_loop_inputs, loop_inputs
 
 # The controllers' modules are imported when one is built, not here: PD and LQI pull in
-# python-control and the oracle scipy.sparse, which cost about 1 s of start-up to every
-# ``import baselines`` (and so to every ``ahc-eval`` command) that builds none of them.
-# Measured on this machine: ``import baselines`` 0.46 s; ``import baselines.lqi`` 1.48 s,
-# ``import baselines.oracle`` 1.05 s.
+# python-control, about 1.2 s of start-up that every ``import baselines`` (and so every
+# ``ahc-eval`` command, ``list`` and ``leaderboard`` included) would pay without building
+# either. Measured with ``python3 -X importtime -c "import baselines"``: 0.33 s cumulative as
+# it is; ``control`` alone 1.24 s when the controller modules are imported too (the other
+# controller modules and scipy.sparse: under 0.03 s).
 Builder = Callable[[WinchParams], Controller]
 
 
