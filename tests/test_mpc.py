@@ -84,7 +84,7 @@ def test_qp_matches_clarabel_on_random_problems():
         G = rng.normal(size=(m, n))
         h = G @ rng.normal(size=n) + rng.uniform(0.0, 1.0, m)  # feasible by construction
         x, lam, status, _ = solve_qp(H, g, G, h)
-        assert status == 0
+        assert status == QP_OK
         ref, raw = clarabel_qp(H, g, G, h)
         np.testing.assert_allclose(x, ref, atol=1e-6, rtol=0)
         np.testing.assert_allclose(x, raw, atol=1e-6, rtol=0)
@@ -103,7 +103,7 @@ def test_condensed_mpc_qp_matches_clarabel(config):
         rvec = rng.uniform(0.0, 3.0) * rng.normal(size=config.Np)
         H, g, G, h = qp.problem(x0, rvec, 10.0 * rng.normal())
         x, lam, status, _ = solve_qp(H, g, G, h)
-        assert status == 0
+        assert status == QP_OK
         ref, raw = clarabel_qp(H, g, G, h)
         np.testing.assert_allclose(x, ref, atol=1e-6, rtol=0)
         assert_kkt(H, g, G, h, x, lam)
