@@ -57,18 +57,9 @@ from ahc_env.plant import WinchParams, discretize, step_inplace_nb
 from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs, simulated_plant
 from baselines.qp import QP_OK, solve_qp_nb
 
-__all__ = [
-    "MPCConfig",
-    "CondensedQP",
-    "MPCController",
-    "CONFIGS",
-    "PAPER",
-    "CAUSAL",
-    "TUNED",
-    "make_mpc",
-    "condense",
-    "simulate_mpc_nb",
-]
+__all__ = ["MPCConfig", "CondensedQP", "MPCController", "CONFIGS", "PAPER", "CAUSAL", "TUNED", "make_mpc",
+           "condense", "simulate_mpc_nb"]
+
 
 @dataclass(frozen=True)
 class MPCConfig:
