@@ -226,7 +226,7 @@ def condense(config: MPCConfig, params: WinchParams = WinchParams()) -> Condense
     """Build the condensed QP of ``config`` for the winch ``params`` (exact ZOH at ``Ts``)."""
     disc = discretize(params, config.Ts)
     Ad = np.array(disc.Ad)
-    Bu = np.array(disc.Bd_u)
+    Bu = np.array(disc.Gamma_u)
     Np, Nc = config.Np, config.Nc
     qw, pw, rw = config.weights
     # x_j = Ad^j x0 + sum_i Ad^(j-1-i) Bu u_min(i, Nc-1)

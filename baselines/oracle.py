@@ -14,13 +14,13 @@ rest at ``t = 0``)::
     minimise    sum over plant instants t_i in the scored window of (z_winch(t_i) + zw(t_i))^2
                   (normalised by the window's sum of z_winch^2, so the optimum is
                    (rms payload / rms z_winch)^2), plus rho * mean(u_k^2)
-    subject to  x_{k+1} = Ad x_k + Bd_u u_k          (exact ZOH over Ts; equality constraints)
+    subject to  x_{k+1} = Ad x_k + Gamma_u u_k        (exact ZOH over Ts; equality constraints)
                 |x_p,k| <= L                         (swash end stop, at every control instant)
                 |u_k| <= COMMAND_LIMIT
 
 The objective is "scored between samples too": inside step ``k`` the rope at the plant instant
 ``t_k + j h`` is ``C (Phi_j x_k + Gam_j u_k)`` with the exact partial-step transition matrices
-``Phi_j = Ad_h^j``, ``Gam_j = sum_{i<j} Ad_h^i Bd_u,h`` of the plant's own step ``h``, so by
+``Phi_j = Ad_h^j``, ``Gam_j = sum_{i<j} Ad_h^i Gamma_u,h`` of the plant's own step ``h``, so by
 default (``quadrature_stride = 1``) the quadrature is every plant instant, i.e. exactly the sum
 that :func:`ahc_env.metrics.score` takes the root mean of. Each step then contributes a dense 5x5
 block ``sum_j a_j a_j^T`` on ``(x_k, u_k)`` to the Hessian (the same block for every step fully
@@ -227,7 +227,7 @@ class _Problem:
 
         disc = discretize(winch, h)
         self.kernel_args = disc.kernel_args()
-        Ad_h, Bu_h = np.asarray(disc.Ad), np.asarray(disc.Bd_u)
+        Ad_h, Bu_h = np.asarray(disc.Ad), np.asarray(disc.Gamma_u)
         # Partial-step transitions Phi_j, Gam_j for j = 0..S (j = S: one control step).
         Phi = np.empty((S + 1, 4, 4))
         Gam = np.empty((S + 1, 4))

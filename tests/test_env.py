@@ -89,14 +89,29 @@ def test_zero_action_reward_matches_metric():
     # With the winch idle the payload moves with the ship: mean reward = -(rms z / sigma)^2.
     env = AHCEnv(episode_s=200.0, command_penalty=0.0)
     env.reset(seed=2)
-    rewards, z = [], []
+    rewards, z, payload = [], [], []
     for _ in range(4000):
         _, r, _, _, info = env.step(np.zeros(1, np.float32))
         rewards.append(r)
         z.append(info["z_winch"])
+        payload.append(info["payload"])
     sigma = env.episode.heave_scale_m
     assert -np.mean(rewards) == pytest.approx((rms(np.array(z)) / sigma) ** 2, rel=1e-9)
-    assert heave_compensation_pct(np.array(z), np.array(z)) == 0.0
+    # An idle winch at rest pays out no rope: the payload is the net heave, exactly.
+    np.testing.assert_array_equal(payload, z)
+
+
+@pytest.mark.parametrize("gain, lag_rad", [(1.0, 0.0), (1.0, 0.3), (0.8, 0.1), (0.5, 1.2)])
+def test_heave_compensation_of_a_lagging_compensator_has_closed_form(gain, lag_rad):
+    # z = sin(w t), rope = -gain sin(w t - lag): over whole periods
+    # rms(payload) / rms(z) = sqrt(1 - 2 gain cos(lag) + gain^2), so the compensation is
+    # 100 (1 - that), computed here without the metric.
+    w, n = 2.0 * np.pi / 8.0, 8000
+    t = np.arange(n) * (8.0 * 25 / n)  # 25 whole periods of 8 s
+    z = 0.7 * np.sin(w * t)
+    payload = z - gain * 0.7 * np.sin(w * t - lag_rad)
+    expected = 100.0 * (1.0 - np.sqrt(1.0 - 2.0 * gain * np.cos(lag_rad) + gain**2))
+    assert heave_compensation_pct(z, payload) == pytest.approx(expected, rel=1e-12, abs=1e-12)
 
 
 def test_feedforward_on_mru_compensates():
@@ -318,7 +333,9 @@ def test_vector_env_rejects_bad_actions():
 
 
 def test_sb3_vec_env_adapter_trains_and_matches_single_env():
+    import torch
     from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecEnv
 
     from ahc_env.envs.sb3 import make_sb3_vec_env
@@ -333,4 +350,21 @@ def test_sb3_vec_env_adapter_trains_and_matches_single_env():
         obs, rewards, dones, infos = venv.step(np.full((2, 1), 0.2, np.float32))
         if dones.any():
             assert "terminal_observation" in infos[int(np.flatnonzero(dones)[0])]
-    PPO("MlpPolicy", venv, n_steps=32, batch_size=32, n_epochs=1, seed=0).learn(64)
+
+    class CheckObservations(BaseCallback):
+        def _on_step(self) -> bool:
+            obs = self.locals["new_obs"]
+            assert all(venv.observation_space.contains(o) for o in obs)
+            assert np.all(np.isfinite(self.locals["rewards"]))
+            return True
+
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=32, n_epochs=1, seed=0)
+    before = {k: v.detach().clone() for k, v in model.policy.state_dict().items()}
+    model.learn(64, callback=CheckObservations())
+    assert model.num_timesteps == 64
+    after = model.policy.state_dict()
+    changed = [k for k in before if not torch.equal(before[k], after[k])]
+    # One update of 2 minibatches moves the actor, the critic and the log-std.
+    assert any(k.startswith("action_net") for k in changed), changed
+    assert any(k.startswith("value_net") for k in changed), changed
+    assert "log_std" in changed

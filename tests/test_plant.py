@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
+from ahc_env.plant import kernel
 from ahc_env.plant import (
     WinchParams,
     discretize,
@@ -63,14 +64,43 @@ def test_full_swash_steady_state():
 
 @pytest.mark.parametrize("dt", [1e-3, 0.05, 0.37])
 def test_linear_part_matches_control_c2d(dt):
-    sys_c = control.ss(SS.A, np.stack([SS.B, SS.Bd], axis=1), SS.C.reshape(1, 4), 0)
+    sys_c = control.ss(SS.A, np.stack([SS.B, SS.B_dist], axis=1), SS.C.reshape(1, 4), 0)
     sys_d = control.c2d(sys_c, dt, method="zoh")
     disc = discretize(P, dt)
     s = np.diag(SCALE)
     si = np.diag(1.0 / SCALE)
     np.testing.assert_allclose(si @ disc.Ad @ s, si @ sys_d.A @ s, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(si @ disc.Bd_u, si @ sys_d.B[:, 0], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(si @ disc.Bd_d, si @ sys_d.B[:, 1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(si @ disc.Gamma_u, si @ sys_d.B[:, 0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(si @ disc.Gamma_d, si @ sys_d.B[:, 1], rtol=0, atol=1e-12)
+
+
+def test_coefficient_layout_names_match_the_model():
+    # The kernel reads coef through the named layout; each name must address what it says.
+    disc = discretize(P.with_overrides(relief_pressure_pa=4e7), 0.05)
+    c = disc.coef
+    assert c.size == kernel.COEF_SIZE and not c.flags.writeable
+    assert c[kernel.A_DP_PER_XP] == SS.A[1, 0] and c[kernel.A_DP_PER_ZW_DOT] == SS.A[1, 2]
+    assert (c[kernel.DT], c[kernel.TW], c[kernel.SWASH_LIMIT], c[kernel.RELIEF]) == (0.05, 1.0, 1.0, 4e7)
+    np.testing.assert_array_equal(disc.a_modes[0], SS.A)
+    np.testing.assert_array_equal(disc.b_modes[0], np.stack([SS.B, SS.B_dist], axis=1))
+    for mode in range(kernel.N_MODES):
+        held = [row for flag, row in ((kernel.MODE_SWASH_STOPPED, 0), (kernel.MODE_RELIEF_OPEN, 1))
+                if mode & flag]
+        for i in range(4):
+            want_a = 0.0 if i in held else SS.A[i]
+            np.testing.assert_array_equal(disc.a_modes[mode, i], want_a)
+            for j in range(4):
+                assert c[kernel.phi_at(mode, i, j)] == disc.phi[mode, i, j]
+                assert c[kernel.a_at(mode, i, j)] == disc.a_modes[mode, i, j]
+            for k in range(2):
+                assert c[kernel.gam_at(mode, i, k)] == disc.gam[mode, i, k]
+                assert c[kernel.b_at(mode, i, k)] == disc.b_modes[mode, i, k]
+        # A held state does not move over a step.
+        for i in held:
+            np.testing.assert_array_equal(disc.phi[mode, i], np.eye(4)[i])
+            np.testing.assert_array_equal(disc.gam[mode, i], 0.0)
+    np.testing.assert_array_equal(disc.Gamma_u, disc.gam[0, :, 0])
+    np.testing.assert_array_equal(disc.Gamma_d, disc.gam[0, :, 1])
 
 
 def test_interior_step_is_linear_update():
@@ -81,7 +111,7 @@ def test_interior_step_is_linear_update():
     )
     u = rng.uniform(-0.9, 0.9, 64)
     d = rng.normal(0, 0.1, 64)
-    expected = x @ disc.Ad.T + np.outer(u, disc.Bd_u) + np.outer(d, disc.Bd_d)
+    expected = x @ disc.Ad.T + np.outer(u, disc.Gamma_u) + np.outer(d, disc.Gamma_d)
     got = step(disc, x, u, d)
     np.testing.assert_allclose(got / SCALE, expected / SCALE, rtol=0, atol=1e-13)
 

@@ -11,6 +11,7 @@ from gymnasium import spaces
 
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import INFO_KEYS, OBS_NAMES, AHCCore
+from ahc_env.envs.render import draw_frame
 
 
 def episode_seed(np_random: np.random.Generator) -> np.random.SeedSequence:
@@ -187,7 +188,5 @@ class AHCEnv(gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
-        from ahc_env.envs.render import draw_frame
-
         info = self._core.info(0)
         return draw_frame(info, self._history, self.config)

@@ -18,6 +18,8 @@ def draw_frame(info: dict[str, float], history: list[tuple[float, float, float]]
     height is ``z_winch + zw``; a still payload means good compensation). Right: the last
     :data:`CHART_WINDOW_S` seconds of ``z_winch`` (blue) and payload motion (red).
     """
+    # Lazy: matplotlib costs about 0.3 s to import and only ``render_mode="rgb_array"`` needs it,
+    # so making AHC-v0 (and every CLI that imports the env) stays fast.
     import matplotlib
 
     matplotlib.use("Agg", force=False)

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from ahc_env.envs.ahc_env import check_action, episode_seed
+from ahc_env.envs.ahc_env import check_action
 from ahc_env.envs.vector import AHCVectorEnv
 
 
@@ -39,7 +39,7 @@ class AHCSB3VecEnv(VecEnv):
         self._actions = check_action(actions, ((self.num_envs, 1), (self.num_envs,)))
 
     def step_wait(self):
-        core = self.venv._core
+        core = self.venv.core
         core.step(self._actions)
         obs = core.obs.copy()
         rewards = core.reward.astype(np.float32)
@@ -54,7 +54,7 @@ class AHCSB3VecEnv(VecEnv):
                 "TimeLimit.truncated": bool(truncated[i] and not terminated[i]),
                 "episode": {"r": float(self._episode_return[i]), "l": int(self._episode_length[i])},
             }
-            core.reset_one(i, episode_seed(self.venv._rngs[i]))
+            self.venv.reset_sub_env(i)
             obs[i] = core.obs[i]
             self._episode_return[i] = 0.0
             self._episode_length[i] = 0

@@ -65,13 +65,22 @@ class AHCVectorEnv(VectorEnv):
         a = check_action(actions, self._action_shapes)
         resetting = self._needs_reset
         for i in np.flatnonzero(resetting):
-            core.reset_one(i, episode_seed(self._rngs[i]))
+            self.reset_sub_env(i)
         core.step(a, ~resetting)
         reward = np.where(resetting, 0.0, core.reward)
         terminated = core.terminated & ~resetting
         truncated = core.truncated & ~resetting
         self._needs_reset = terminated | truncated
         return core.obs.copy(), reward, terminated, truncated, self._infos()
+
+    @property
+    def core(self) -> AHCCore:
+        """The batched simulation that holds every sub-env (the object itself, not a copy)."""
+        return self._core
+
+    def reset_sub_env(self, i: int) -> None:
+        """Start sub-env ``i`` at rest on a new episode drawn from its own generator."""
+        self._core.reset_one(i, episode_seed(self._rngs[i]))
 
     def _infos(self) -> dict[str, np.ndarray]:
         return self._core.info_arrays()
