@@ -44,7 +44,7 @@ class AHCCore:
     Arrays are grouped so the compiled step takes few arguments (each costs dispatch time):
     ``signals[k, i] = [z_winch, velocity, acceleration, encoder noise, setpoint, preview...]``
     at control instant ``k`` (instant-major, so a step of synchronised envs reads one block); ``per_env[i] = [heave scale, full-swash rope speed]``;
-    ``plant[i]`` the exact discretisation (``WinchDiscretization.coef``);
+    ``coef[i]`` the exact discretisation of env ``i``'s winch (``WinchDiscretization.coef``);
     ``out[i] = [reward, terminated, truncated, *info]`` (:data:`INFO_KEYS`), written by the
     compiled step so a step builds no arrays in Python; ``substeps[i, s] = [rope, swash, command]``
     at the start of plant step ``s`` of the last control period.
@@ -62,7 +62,7 @@ class AHCCore:
         self.disturbance = np.zeros((c.n_steps, n, c.n_sub))
         self.per_env = np.ones((n, 2))
         self.settings = np.array([c.command_scale, c.rope_travel_m, c.command_penalty, c.n_steps, c.control_dt])
-        self.plant = np.repeat(plant_discretization(c.winch, c.sim_dt).coef[None], n, axis=0)
+        self.coef = np.repeat(plant_discretization(c.winch, c.sim_dt).coef[None], n, axis=0)
         self.episodes: list[Episode | None] = [None] * n
         self.obs = np.zeros((n, self.bounds.size), dtype=np.float32)
         self.out = np.zeros((n, 3 + len(INFO_KEYS)))
@@ -98,7 +98,7 @@ class AHCCore:
         self.signals[:, i, _PREVIEW:] = ep.preview
         self.disturbance[:, i] = ep.disturbance
         self.per_env[i] = (ep.heave_scale_m, ep.winch.max_rope_speed_m_s)
-        self.plant[i] = plant_discretization(ep.winch, self.config.sim_dt).coef
+        self.coef[i] = plant_discretization(ep.winch, self.config.sim_dt).coef
         _observe(i, self.x, self.k, self.u, self.signals, self.per_env, self.bounds, self.settings,
                  self.obs, self.out)
 
@@ -110,7 +110,7 @@ class AHCCore:
         """
         _step_all(self._all if active is None else active, self.x, self.k, self.u, actions,
                   self.signals, self.disturbance, self.per_env, self.settings, self.bounds,
-                  self.plant, self.obs, self.out, self.substeps)
+                  self.coef, self.obs, self.out, self.substeps)
 
     def info_arrays(self) -> dict[str, np.ndarray]:
         """:meth:`info` of every env as arrays of shape ``(n,)``."""
@@ -146,7 +146,7 @@ def _observe(i, x, k, u, signals, per_env, bounds, settings, obs, out):
 
 
 @numba.njit(cache=True)
-def _step_all(active, x, k, u, actions, signals, disturbance, per_env, settings, bounds, plant,
+def _step_all(active, x, k, u, actions, signals, disturbance, per_env, settings, bounds, coef,
               obs, out, substeps):
     command_scale, rope_travel, command_penalty, n_steps = settings[0], settings[1], settings[2], settings[3]
     for i in range(x.shape[0]):
@@ -159,7 +159,7 @@ def _step_all(active, x, k, u, actions, signals, disturbance, per_env, settings,
             substeps[i, s, 0] = x[i, 3]
             substeps[i, s, 1] = x[i, 0]
             substeps[i, s, 2] = u[i]
-            step_row_nb(x, i, u[i], disturbance[kk, i, s], plant, i)
+            step_row_nb(x, i, u[i], disturbance[kk, i, s], coef, i)
         k[i] = kk + 1
         error = (signals[kk + 1, i, 0] + x[i, 3] - signals[kk + 1, i, _SETPOINT]) / per_env[i, 0]
         out[i, 0] = -error * error - command_penalty * a * a
