@@ -205,7 +205,7 @@ def condense(config: MPCConfig, model: WinchParams = WinchParams()) -> Condensed
     """Build the condensed QP of ``config`` on the winch ``model`` (exact ZOH at ``Ts``)."""
     disc = discretize(model, config.Ts)
     Ad = np.array(disc.Ad)
-    Bu = np.array(disc.Bd_u)
+    Bu = np.array(disc.Gamma_u)
     Np, Nc = config.Np, config.Nc
     qw, pw, rw = config.weights
     # x_j = Ad^j x0 + sum_i Ad^(j-1-i) Bu u_min(i, Nc-1)
