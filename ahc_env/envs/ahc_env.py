@@ -20,11 +20,15 @@ def episode_seed(np_random: np.random.Generator) -> np.random.SeedSequence:
 
 def check_action(action: Any, shapes: tuple[tuple[int, ...], ...]) -> np.ndarray:
     """``action`` as a flat float64 array clipped to [-1, 1]; ValueError for a shape not in
-    ``shapes`` or a non-finite value."""
+    ``shapes``, a non-finite value, or anything but real numbers (text such as ``"0.5"``,
+    booleans, complex numbers: numpy would convert them silently)."""
     try:
-        a = np.asarray(action, dtype=np.float64)
+        raw = np.asarray(action)
     except (TypeError, ValueError):
-        raise ValueError(f"action must be numeric, got {action!r}") from None
+        raise ValueError(f"action must be real numbers, got {action!r}") from None
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"action must be real numbers (int or float), got {action!r} of dtype {raw.dtype}")
+    a = raw.astype(np.float64, copy=False)
     if a.shape not in shapes:
         raise ValueError(f"action must have shape {' or '.join(map(str, shapes))}, got {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -164,7 +168,7 @@ class AHCEnv(gym.Env):
         if not self._started:
             raise RuntimeError("call reset() before step()")
         core = self._core
-        if type(action) is np.ndarray and action.shape == (1,) and math.isfinite(action[0]):
+        if type(action) is np.ndarray and action.dtype.kind == "f" and action.shape == (1,) and math.isfinite(action[0]):
             # The common case, checked without building new arrays: the step stays cheap.
             a = min(max(float(action[0]), -1.0), 1.0)
             self._action[0] = a

@@ -6,10 +6,11 @@ import dataclasses
 import math
 import os
 from collections.abc import Mapping
+from pathlib import Path
 from dataclasses import dataclass, field
 from typing import Any
 
-from ahc_env._validation import require_finite, require_in_range, require_positive
+from ahc_env._validation import checked_keywords, require_finite, require_in_range, require_int, require_positive
 from ahc_env.plant import WinchParams
 from ahc_env.sea.noise import PAPER_DISTURBANCE, PAPER_NOISE, FlatBand
 from ahc_env.sea.spectra import SEA_STATES, SeaState, sea_state_from
@@ -22,6 +23,9 @@ RANDOMIZE_KEYS = ("hs_m", "tp_s", "heading_deg", "payload_mass_kg", "setpoint_m"
 NOISY_SIM_DT = 0.01
 #: Step of the wave record the env draws its signals from (the study's 0.1 s).
 RECORD_DT_S = 0.1
+#: Largest working set one env may need, bytes (estimated up front by :func:`estimated_bytes`):
+#: sizes past it are refused with a ValueError before anything is allocated.
+MEMORY_CAP_BYTES = 4 * 2**30
 
 
 def _band(name: str, value: Any, presets: Mapping[str, FlatBand], default_band: FlatBand) -> FlatBand | None:
@@ -61,6 +65,7 @@ class AHCConfig:
     setpoint_step: tuple[float, float, float] | None = None
 
     @classmethod
+    @checked_keywords("AHC-v0")
     def from_kwargs(
         cls,
         sea_state: str | Mapping[str, float] | SeaState = "moderate",
@@ -85,7 +90,8 @@ class AHCConfig:
     ) -> "AHCConfig":
         """Parse and validate the env's keyword arguments (ValueError names the argument)."""
         sea = sea_state_from(sea_state)
-        heading = require_in_range("heading_deg", heading_deg, -360.0, 360.0, "deg") % 360.0
+        heading = require_finite("heading_deg", heading_deg) % 360.0  # periodic: any finite heading
+        heading = 0.0 if heading >= 360.0 else heading  # -1e-20 % 360 is 360.0
         episode = require_positive("episode_s", episode_s, "s")
         control = require_positive("control_dt", control_dt, "s")
         disturbance_band = _band("disturbance", disturbance, {"paper": PAPER_DISTURBANCE}, PAPER_DISTURBANCE)
@@ -102,26 +108,27 @@ class AHCConfig:
         if isinstance(winch, WinchParams):
             params = winch
         else:
+            _require_mapping("winch", winch, WinchParams)
             params = WinchParams().with_overrides(**dict(winch or {}))
         if payload_mass is not None:
             params = params.with_overrides(payload_mass_kg=require_positive("payload_mass", payload_mass, "kg"))
         if isinstance(crane, CraneGeometry):
             geometry = crane
         else:
+            _require_mapping("crane", crane, CraneGeometry)
             names = {f.name for f in dataclasses.fields(CraneGeometry)}
             unknown = sorted(set(crane or {}) - names)
             if unknown:
                 raise ValueError(f"crane got unknown keys {unknown}; allowed: {sorted(names)}")
             geometry = CraneGeometry(**dict(crane or {}))
 
-        if int(preview_steps) != preview_steps or preview_steps < 0:
-            raise ValueError(f"preview_steps must be a non-negative integer, got {preview_steps!r}")
+        preview_steps = require_int("preview_steps", preview_steps, 0)
         preview = require_positive("preview_dt", preview_dt, "s")
         if randomize is not None:
             randomize = _validate_randomize(randomize)
         if setpoint_step is not None:
             try:
-                t_on, t_off, height = (float(v) for v in setpoint_step)
+                t_on, t_off, height = (require_finite("setpoint_step", v) for v in setpoint_step)
             except (TypeError, ValueError):
                 raise ValueError(f"setpoint_step must be (t_on_s, t_off_s, height_m), got {setpoint_step!r}") from None
             if not (0 <= t_on < t_off and all(map(math.isfinite, (t_on, t_off, height)))):
@@ -129,10 +136,13 @@ class AHCConfig:
             setpoint_step = (t_on, t_off, height)
         record = max(require_positive("record_s", record_s, "s"), episode + preview * preview_steps + 1.0)
         record = math.ceil(record / RECORD_DT_S - 1e-9) * RECORD_DT_S
+        _check_memory(episode, control, sim, preview_steps, record)
+        table = _rao(rao)
+        _check_heading_coverage(table, heading, randomize)
         return cls(
             sea_state=sea, heading_deg=heading, episode_s=episode, control_dt=control, sim_dt=sim,
             disturbance=disturbance_band, noise=noise_band,
-            winch=params, crane=geometry, rao=_rao(rao),
+            winch=params, crane=geometry, rao=table,
             command_scale=require_positive("command_scale", command_scale),
             preview_steps=int(preview_steps), preview_dt=preview, randomize=randomize,
             rope_travel_m=require_positive("rope_travel_m", rope_travel_m, "m"),
@@ -155,7 +165,14 @@ def _rao(value: RaoTable | str | os.PathLike[str] | None) -> RaoTable | None:
     if value is None or isinstance(value, RaoTable):
         return value
     if isinstance(value, (str, os.PathLike)):
-        return read_rao_csv(value)
+        path = Path(value)
+        if not path.is_file():
+            why = "is a directory" if path.is_dir() else "does not exist"
+            raise ValueError(f"rao must be a RaoTable or the path of a CSV file; {os.fspath(path)!r} {why}, not a file")
+        try:
+            return read_rao_csv(path)
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ValueError(f"rao: cannot read {os.fspath(path)!r}: {exc}") from None
     raise ValueError(f"rao must be None (the shipped KCS), a RaoTable or a CSV path, got {type(value).__name__}")
 
 
@@ -191,3 +208,62 @@ def _validate_randomize(randomize: Mapping[str, tuple[float, float]]) -> dict[st
             raise ValueError(f"randomize[{key!r}] must be > 0, got {bounds!r}")
         out[key] = (low, high)
     return out
+
+
+def _require_mapping(name: str, value: Any, cls: type) -> None:
+    """ValueError unless ``value`` is None or a mapping from ``cls``'s field names."""
+    fields = sorted(f.name for f in dataclasses.fields(cls))
+    if value is not None and not isinstance(value, Mapping):
+        raise ValueError(f"{name} must be None, a {cls.__name__} or a mapping of its fields {fields}; "
+                         f"got {type(value).__name__} {value!r}")
+    unknown = sorted(map(str, set(value or {}) - set(fields)))
+    if unknown:
+        raise ValueError(f"{name} got unknown keys {unknown}; allowed: {fields}")
+
+
+def estimated_bytes(episode_s: float, control_dt: float, sim_dt: float, preview_steps: int, record_s: float) -> int:
+    """Upper estimate of the memory one env allocates for an episode, bytes.
+
+    Per control step the signal table and the preview (float64, with the temporaries of their
+    evaluation); per plant step the disturbance, noise and setpoint records and their time
+    grid; per wave-record sample (``RECORD_DT_S``) the wave components and the synthesised
+    elevation and motions (complex). The factors are rounded up from tracemalloc peaks of
+    ``reset()`` (tests/test_reliability.py checks the estimate bounds the measured peak).
+    """
+    n_steps = round(episode_s / control_dt)
+    n_plant = n_steps * round(control_dt / sim_dt)
+    n_record = math.ceil(record_s / RECORD_DT_S)
+    return int(8 * (24 * (n_steps + 1) * (preview_steps + 8) + 8 * (n_plant + 1)) + 400 * n_record)
+
+
+def _check_memory(episode_s: float, control_dt: float, sim_dt: float, preview_steps: int, record_s: float) -> None:
+    need = estimated_bytes(episode_s, control_dt, sim_dt, preview_steps, record_s)
+    if need > MEMORY_CAP_BYTES:
+        raise ValueError(
+            f"episode_s={episode_s:g}, control_dt={control_dt:g}, sim_dt={sim_dt:g}, preview_steps={preview_steps} "
+            f"and record_s={record_s:g} need about {need / 2**30:.3g} GiB per env, over the cap of "
+            f"{MEMORY_CAP_BYTES / 2**30:g} GiB (ahc_env.envs.config.MEMORY_CAP_BYTES); shorten the episode, "
+            "the preview or the record, or use a larger sim_dt"
+        )
+
+
+def _check_heading_coverage(table: RaoTable | None, heading: float,
+                            randomize: Mapping[str, tuple[float, float]] | None) -> None:
+    """ValueError at construction, not at reset, when a user table leaves headings uncovered."""
+    arc = None if table is None else table.uncovered_arc()
+    if arc is None:
+        return
+    checks = [("heading_deg", heading, heading)]
+    if randomize and "heading_deg" in randomize:
+        checks.append(("randomize['heading_deg']", *randomize["heading_deg"]))
+    for name, low, high in checks:
+        # the refused open arc (start, end) against [low, high] on the circle
+        width = high - low
+        lo = low % 360.0
+        for start in (arc[0] - 360.0, arc[0], arc[0] + 360.0):
+            end = start + (arc[1] - arc[0])
+            if lo < end and lo + width > start:
+                raise ValueError(
+                    f"{name} {(low, high) if low != high else low} reaches headings {arc[0]:g}-{arc[1] % 360:g} deg "
+                    f"that the rao table {table.source or ''} does not cover (its headings: {list(table.heading_deg)})"
+                )

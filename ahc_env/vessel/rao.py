@@ -86,25 +86,51 @@ class RaoTable:
     def at_heading(self, heading_deg: float) -> dict[str, np.ndarray]:
         """RAOs of each DOF at one heading (deg), linear in heading between table headings.
 
-        Headings outside the table use the port-starboard mirror (``360 - b``, roll negated);
-        a heading that neither the table nor its mirror brackets raises ValueError.
+        Headings are periodic (360 deg = 0 deg; negative headings and headings above 360 wrap)
+        and those above 180 deg come from the port-starboard mirror (``360 - b``, roll negated)
+        where the table lacks them. Between the last heading and the first + 360 deg the
+        interpolation wraps round (the shipped KCS table: 345 deg to 360 deg = 0 deg) when that
+        arc is no wider than the widest gap inside the table; a table that leaves a wider arc
+        uncovered (see :meth:`uncovered_arc`) raises ValueError for a heading inside it.
+        At a table heading the result equals the table row exactly.
         """
         b = float(heading_deg)
         if not np.isfinite(b):
             raise ValueError(f"heading_deg must be finite, got {heading_deg!r}")
-        b %= 360.0
+        b = _wrap_deg(b)
         headings, rao = self._full_circle()
-        lo_ok = headings[0] <= b <= headings[-1]
-        if not lo_ok:
+        arc = self.uncovered_arc()
+        if arc is not None and _in_arc(b, arc):
             raise ValueError(
                 f"heading_deg {heading_deg} is outside the table's headings {list(self.heading_deg)} "
-                "and their port-starboard mirrors"
+                f"and their port-starboard mirrors (uncovered arc {arc[0]:g}-{arc[1]:g} deg)"
             )
-        out = {}
-        for dof in DOFS:
-            table = rao[dof]
-            out[dof] = np.array([np.interp(b, headings, table[:, j]) for j in range(table.shape[1])])
-        return out
+        if arc is None and headings.size > 1:
+            # close the circle: the first heading again at +360 deg
+            headings = np.append(headings, headings[0] + 360.0)
+            rao = {dof: np.concatenate([v, v[:1]]) for dof, v in rao.items()}
+            if b < headings[0]:
+                b += 360.0
+        i = int(np.clip(np.searchsorted(headings, b, side="right") - 1, 0, max(headings.size - 2, 0)))
+        if headings.size == 1:
+            return {dof: v[0].copy() for dof, v in rao.items()}
+        w = (b - headings[i]) / (headings[i + 1] - headings[i])
+        return {dof: v[i] if w == 0.0 else (1.0 - w) * v[i] + w * v[i + 1] for dof, v in rao.items()}
+
+    def uncovered_arc(self) -> tuple[float, float] | None:
+        """The open arc of headings ``(start_deg, end_deg)`` that :meth:`at_heading` refuses.
+
+        ``None`` when the table with its mirrors covers the whole circle: the wrap-round arc
+        from the last heading to the first + 360 deg is no wider than the widest gap between
+        consecutive headings. Otherwise the arc from the last heading round to the first
+        (``end_deg`` may exceed 360: the arc passes 0 deg).
+        """
+        headings, _ = self._full_circle()
+        wrap = headings[0] + 360.0 - headings[-1]
+        widest = float(np.max(np.diff(headings))) if headings.size > 1 else 0.0
+        if headings.size > 1 and wrap <= widest + 1e-9:
+            return None
+        return float(headings[-1]), float(headings[0] + 360.0)
 
     def _full_circle(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         mirrored = (360.0 - self.heading_deg) % 360.0
@@ -132,6 +158,18 @@ class RaoTable:
             h = np.interp(w, self.omega_rad_s, values.real) + 1j * np.interp(w, self.omega_rad_s, values.imag)
             out[dof] = np.where(w > self.omega_rad_s[-1], 0.0, h)
         return out
+
+
+def _wrap_deg(b: float) -> float:
+    """``b`` in [0, 360) deg (``-1e-20 % 360`` is 360.0 in floating point, hence the second step)."""
+    b %= 360.0
+    return 0.0 if b >= 360.0 else b
+
+
+def _in_arc(b: float, arc: tuple[float, float]) -> bool:
+    """Whether ``b`` in [0, 360) lies strictly inside the arc ``(start, end)``, ``end`` maybe > 360."""
+    start, end = arc
+    return start < b < end or start < b + 360.0 < end
 
 
 def read_rao_csv(path: str | os.PathLike[str]) -> RaoTable:
