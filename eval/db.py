@@ -9,6 +9,12 @@ decimated PSD of its compensated motion (float32 blobs, 0-100 rad/s).
 
 A file that is not an SQLite database, is corrupt, belongs to another application or was
 written by a newer schema raises :class:`DatabaseError` (a ``ValueError``) with a plain message.
+
+Read-only use (``open_db(..., readonly=True)``, and automatically for ``create=False`` when the
+file or its directory is not writable) opens the file with SQLite's ``mode=ro``, so nothing is
+ever written; where the directory is not writable either, WAL's ``-shm`` index cannot be made,
+so the file is opened ``immutable=1`` (no locking: right for a read-only mount or a shipped copy,
+where nobody writes the file meanwhile).
 """
 
 from __future__ import annotations
@@ -202,8 +208,13 @@ def _sql_value(value: Any) -> Any:
     return value
 
 
-def open_db(path: str | os.PathLike[str] | None = None, create: bool = True) -> ResultsDB:
+def open_db(path: str | os.PathLike[str] | None = None, create: bool = True,
+            readonly: bool | None = None) -> ResultsDB:
     """Open (and with ``create`` make) the leaderboard database at ``path``.
+
+    ``readonly=True`` opens an existing file read-only (never created or written, see the module
+    docstring); ``None`` (default) does so when ``create`` is False and the file or its
+    directory is not writable (``os.access``), else opens it read-write.
 
     Raises
     ------
@@ -220,6 +231,10 @@ def open_db(path: str | os.PathLike[str] | None = None, create: bool = True) -> 
         raise DatabaseError(f"no database at {where!r}; run `ahc-eval` (or `ahc-eval run ... --db {where}`) first")
     if not exists and not p.parent.exists():
         raise DatabaseError(f"cannot create database {where!r}: directory {os.fspath(p.parent)!r} does not exist")
+    if readonly is None:
+        readonly = not create and exists and not (os.access(p, os.W_OK) and os.access(p.parent or Path("."), os.W_OK))
+    if readonly and not exists:
+        raise DatabaseError(f"no database at {where!r} to read")
     if exists:
         try:
             with open(p, "rb") as fh:
@@ -230,7 +245,10 @@ def open_db(path: str | os.PathLike[str] | None = None, create: bool = True) -> 
             raise DatabaseError(f"{where!r} is not an ahc-eval database (not an SQLite file); "
                                 "choose another file with --db")
     try:
-        con = sqlite3.connect(p, timeout=BUSY_TIMEOUT_S, isolation_level=None)
+        if readonly:
+            con = sqlite3.connect(_readonly_uri(p), timeout=BUSY_TIMEOUT_S, isolation_level=None, uri=True)
+        else:
+            con = sqlite3.connect(p, timeout=BUSY_TIMEOUT_S, isolation_level=None)
     except sqlite3.Error as exc:
         raise DatabaseError(f"cannot open database {where!r}: {exc}") from None
     try:
@@ -238,7 +256,7 @@ def open_db(path: str | os.PathLike[str] | None = None, create: bool = True) -> 
         deadline = time.monotonic() + BUSY_TIMEOUT_S
         while True:
             try:
-                _check_or_create(con, where)
+                _check_or_create(con, where, readonly)
                 break
             except sqlite3.OperationalError as exc:
                 # Two processes creating one file at once: SQLite refuses a lock upgrade that
@@ -250,6 +268,9 @@ def open_db(path: str | os.PathLike[str] | None = None, create: bool = True) -> 
                 time.sleep(0.02 + 0.05 * random.random())
     except sqlite3.OperationalError as exc:
         con.close()
+        if readonly and "unable to open" in str(exc).lower():
+            raise DatabaseError(f"cannot read database {where!r} read-only ({exc}); its WAL files "
+                                f"{where}-wal / {where}-shm may be unreadable") from None
         if _is_busy(exc):
             raise DatabaseError(f"database {where!r} stayed locked by another process for "
                                 f"{BUSY_TIMEOUT_S:g} s") from None
@@ -281,10 +302,19 @@ def _tables(con: sqlite3.Connection) -> list[str]:
                                             "AND name NOT LIKE 'sqlite_%'"))
 
 
-def _check_or_create(con: sqlite3.Connection, where: str) -> None:
+def _readonly_uri(p: Path) -> str:
+    """SQLite URI opening ``p`` read-only; ``immutable`` where no ``-shm`` can be made or read."""
+    uri = p.absolute().as_uri() + "?mode=ro"
+    shm_ready = all(os.access(f"{p}-{suffix}", os.R_OK) for suffix in ("wal", "shm"))
+    if not os.access(p.absolute().parent, os.W_OK) and not shm_ready:
+        uri += "&immutable=1"
+    return uri
+
+
+def _check_or_create(con: sqlite3.Connection, where: str, readonly: bool = False) -> None:
     app_id = con.execute("PRAGMA application_id").fetchone()[0]
     tables = _tables(con)
-    if not tables and app_id in (0, APPLICATION_ID):
+    if not tables and app_id in (0, APPLICATION_ID) and not readonly:
         con.execute("PRAGMA journal_mode = WAL")
         con.execute("BEGIN IMMEDIATE")
         try:
@@ -314,4 +344,5 @@ def _check_or_create(con: sqlite3.Connection, where: str) -> None:
     lacking = [c for c in RUN_COLUMNS if c not in columns]
     if lacking:
         raise DatabaseError(f"{where!r}: table runs lacks columns {lacking}; the file is damaged")
-    con.execute("PRAGMA journal_mode = WAL")
+    if not readonly:
+        con.execute("PRAGMA journal_mode = WAL")

@@ -6,25 +6,77 @@ Examples::
     ahc-train --algo ppo --timesteps 20000 --seed 1 --out runs/ppo
     ahc-train --algo sac --resume runs/sac/sac.zip --timesteps 400000
     ahc-train --algo sac --config my.yml --tensorboard runs/tb --progress-bar
+
+Every argument and every value of the config is checked before any env or model is built; a
+bad one prints one line naming it and exits 2. Without ``--name`` the agent is named
+``ALGO-YYYYmmdd-HHMMSS`` (UTC), never the name of a shipped agent, and ``--out`` may not be the
+shipped agents' folder (``train/agents``): ship a trained agent with ``python -m train.ship``.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+import time
+from pathlib import Path
 
 from train.agent import ALGOS
 
+#: The shipped agents' folder, which ahc-train never writes (train.ship does).
+SHIPPED_DIR = Path(__file__).resolve().parent / "agents"
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse that reports a bad argument in one line (no usage block) and exits 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def default_name(algo: str) -> str:
+    """``ALGO-YYYYmmdd-HHMMSS`` (UTC now): never a shipped agent's name."""
+    return f"{algo.lower()}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """ValueError naming the first bad command-line argument (before any work starts)."""
+    if args.algo.lower() not in ALGOS:
+        raise ValueError(f"--algo must be one of {', '.join(ALGOS)}, got {args.algo!r}")
+    for flag, value, low in (("--timesteps", args.timesteps, 1), ("--n-envs", args.n_envs, 1),
+                             ("--eval-freq", args.eval_freq, 1)):
+        if value is not None and value < low:
+            raise ValueError(f"{flag} must be >= {low}, got {value}")
+    if args.eval_seeds < 1:
+        raise ValueError(f"--eval-seeds must be >= 1, got {args.eval_seeds}")
+    if not 0 <= args.seed < 2**32:
+        raise ValueError(f"--seed must be in [0, 2**32), got {args.seed}")
+    if not (math.isfinite(args.eval_scored_s) and args.eval_scored_s > 0):
+        raise ValueError(f"--eval-scored-s must be a finite number of seconds > 0, got {args.eval_scored_s}")
+    if args.resume is not None and not Path(args.resume).is_file():
+        raise ValueError(f"--resume {args.resume!r} is not a file")
+    if args.config is not None and not Path(args.config).is_file():
+        raise ValueError(f"--config {args.config!r} is not a file")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {args.out!r} exists and is not a folder")
+    if out.resolve() == SHIPPED_DIR:
+        raise ValueError(f"--out {args.out!r} is the shipped agents' folder; train elsewhere and ship with "
+                         "`python -m train.ship`")
+    name = args.name
+    if name is not None and (not name.strip() or name != Path(name).name or name in (".", "..")):
+        raise ValueError(f"--name must be a plain file name (no folders), got {name!r}")
+
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="ahc-train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = _OneLineParser(prog="ahc-train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", required=True, help=f"algorithm: {', '.join(ALGOS)} (ppo and sac have shipped configs)")
     p.add_argument("--config", default=None, help="zoo-format YAML keyed by env id (default: train/hyperparams/ALGO.yml)")
     p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the config's n_timesteps)")
     p.add_argument("--seed", type=int, default=0, help="seed of the model, the training envs and torch (0)")
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: the config's n_envs)")
     p.add_argument("--out", default="runs", help="output folder (runs)")
-    p.add_argument("--name", default=None, help="agent name (default: the algorithm)")
+    p.add_argument("--name", default=None, help="agent name (default: ALGO-YYYYmmdd-HHMMSS, UTC)")
     p.add_argument("--resume", default=None, metavar="CHECKPOINT", help="continue training a saved zip (its card's stats too)")
     p.add_argument("--tensorboard", default=None, metavar="DIR", help="write TensorBoard logs to DIR")
     p.add_argument("--progress-bar", action="store_true", help="show SB3's progress bar (needs tqdm and rich)")
@@ -38,11 +90,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    try:
+        check_args(args)
+        from train.config import load_hyperparams
+
+        load_hyperparams(args.algo, args.config)  # every config value, before any work
+    except ValueError as exc:
+        print(f"ahc-train: error: {exc}", file=sys.stderr)
+        return 2
     from train.train import command_line, plot_curve, train
 
     try:
         path = train(args.algo, config=args.config, timesteps=args.timesteps, seed=args.seed, n_envs=args.n_envs,
-                     out=args.out, name=args.name, resume=args.resume, tensorboard=args.tensorboard,
+                     out=args.out, name=args.name or default_name(args.algo), resume=args.resume, tensorboard=args.tensorboard,
                      progress_bar=args.progress_bar, eval_freq=args.eval_freq, eval_seeds=args.eval_seeds,
                      eval_scored_s=args.eval_scored_s, verbose=0 if args.quiet else 1,
                      command=command_line() if argv is None else "ahc-train " + " ".join(argv))

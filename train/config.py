@@ -10,6 +10,9 @@ neither a zoo key nor an argument of the algorithm, naming it.
 from __future__ import annotations
 
 import inspect
+import math
+import numbers
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -107,13 +110,15 @@ def parse_entry(algo: str, entry: dict[str, Any], source: str) -> TrainConfig:
     if reserved:
         raise ValueError(f"{source}: key(s) {reserved} are set by ahc-train's command line, not the config")
     cfg = TrainConfig(algo=algo, source=source, raw=dict(entry))
-    cfg.n_envs = int(entry.get("n_envs", 1))
-    if cfg.n_envs < 1:
-        raise ValueError(f"{source}: n_envs must be >= 1, got {entry.get('n_envs')!r}")
-    try:
-        cfg.n_timesteps = int(float(entry.get("n_timesteps", cfg.n_timesteps)))
-    except (TypeError, ValueError):
-        raise ValueError(f"{source}: n_timesteps must be a number, got {entry.get('n_timesteps')!r}") from None
+    cfg.n_envs = whole_number(f"{source}: n_envs", entry.get("n_envs", 1), 1)
+    steps = entry.get("n_timesteps", cfg.n_timesteps)
+    if isinstance(steps, str):  # YAML 1.1 reads 1e6 (without !!float) as text
+        try:
+            steps = float(steps)
+        except ValueError:
+            pass
+    cfg.n_timesteps = whole_number(f"{source}: n_timesteps", steps, 1)
+    check_algo_kwargs({k: v for k, v in entry.items() if k in params}, source)
     cfg.policy = str(entry.get("policy", "MlpPolicy"))
     norm = entry.get("normalize", False)
     if isinstance(norm, str):
@@ -187,3 +192,84 @@ def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = EN
     if env_id not in data:
         raise ValueError(f"config file {path} has no entry for {env_id!r} (keys: {sorted(data)})")
     return parse_entry(algo, data[env_id], f"{path} [{env_id}]")
+
+
+#: Algorithm arguments that must be whole numbers, with their least value.
+WHOLE_KEYS = {"batch_size": 1, "n_steps": 1, "n_epochs": 1, "buffer_size": 1, "learning_starts": 0,
+              "target_update_interval": 1, "stats_window_size": 1, "policy_delay": 1, "sde_sample_freq": -1}
+#: Algorithm arguments that must be real numbers in ``(low, high)``, each end open or closed.
+REAL_KEYS = {"gamma": (0.0, 1.0, "(]"), "gae_lambda": (0.0, 1.0, "[]"), "tau": (0.0, 1.0, "(]"),
+             "vf_coef": (0.0, math.inf, "[)"), "max_grad_norm": (0.0, math.inf, "()"),
+             "target_policy_noise": (0.0, math.inf, "[)"), "target_noise_clip": (0.0, math.inf, "[)"),
+             "noise_std": (0.0, math.inf, "[)"), "rms_prop_eps": (0.0, math.inf, "()")}
+#: Algorithm arguments that must be booleans.
+BOOL_KEYS = ("use_sde", "normalize_advantage", "optimize_memory_usage", "use_sde_at_warmup", "use_rms_prop")
+
+
+def whole_number(name: str, value: Any, low: int) -> int:
+    """``value`` as int, or ValueError naming ``name`` unless it is a whole number ``>= low``."""
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value) \
+        and float(value) == math.floor(value) and value >= low
+    if not ok:
+        raise ValueError(f"{name} must be a whole number >= {low}, got {value!r}")
+    return int(value)
+
+
+def real_in(name: str, value: Any, low: float, high: float, ends: str = "[]") -> float:
+    """``value`` as float, or ValueError naming ``name`` unless it lies in the stated interval."""
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+    if ok:
+        ok = (value >= low if ends[0] == "[" else value > low) and (value <= high if ends[1] == "]" else value < high)
+    if not ok:
+        raise ValueError(f"{name} must be a real number in {ends[0]}{low:g}, {high:g}{ends[1]}, got {value!r}")
+    return float(value)
+
+
+def check_algo_kwargs(kwargs: dict[str, Any], source: str) -> None:
+    """ValueError naming the first algorithm argument of a config with a wrong type or range.
+
+    Checked here so a bad value stops ahc-train before any env or model is built (SB3 would
+    fail deep inside the model's construction, or not at all).
+    """
+    for key, value in kwargs.items():
+        name = f"{source}: {key}"
+        if key in WHOLE_KEYS:
+            whole_number(name, value, WHOLE_KEYS[key])
+        elif key == "gradient_steps":
+            if value != -1:
+                whole_number(name + " (or -1)", value, 1)
+        elif key in REAL_KEYS:
+            real_in(name, value, *REAL_KEYS[key])
+        elif key in BOOL_KEYS:
+            if not isinstance(value, bool):
+                raise ValueError(f"{name} must be true or false, got {value!r}")
+        elif key in ("learning_rate", "clip_range") or (key == "clip_range_vf" and value is not None):
+            if isinstance(value, str):
+                if not re.fullmatch(r"lin_[0-9.eE+-]+", value):
+                    raise ValueError(f"{name} must be a number > 0 or 'lin_<initial>', got {value!r}")
+                value = float(value[4:]) if _is_float(value[4:]) else math.nan
+            real_in(name, value, 0.0, math.inf, "()")
+        elif key == "target_kl" and value is not None:
+            real_in(name, value, 0.0, math.inf, "()")
+        elif key == "ent_coef":
+            if isinstance(value, str):
+                if not (value == "auto" or (value.startswith("auto_") and _is_float(value[5:]) and float(value[5:]) > 0)):
+                    raise ValueError(f"{name} must be a number >= 0, 'auto' or 'auto_<initial>', got {value!r}")
+            else:
+                real_in(name, value, 0.0, math.inf, "[)")
+        elif key == "target_entropy" and value != "auto":
+            real_in(name, value, -math.inf, math.inf, "()")
+        elif key == "train_freq":
+            if isinstance(value, (list, tuple)):
+                if len(value) != 2 or value[1] not in ("step", "episode"):
+                    raise ValueError(f"{name} must be N or [N, 'step' | 'episode'], got {value!r}")
+                whole_number(name, value[0], 1)
+            else:
+                whole_number(name, value, 1)
+
+
+def _is_float(text: str) -> bool:
+    try:
+        return math.isfinite(float(text))
+    except ValueError:
+        return False
