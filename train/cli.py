@@ -8,9 +8,10 @@ Examples::
     ahc-train --algo sac --config my.yml --tensorboard runs/tb --progress-bar
 
 Every argument and every value of the config is checked before any env or model is built; a
-bad one prints one line naming it and exits 2. Without ``--name`` the agent is named
-``ALGO-YYYYmmdd-HHMMSS`` (UTC), never the name of a shipped agent, and ``--out`` may not be the
-shipped agents' folder (``train/agents``): ship a trained agent with ``python -m train.ship``.
+bad one prints one line naming it and exits 2. The agent is named ``--name`` (default: the
+algorithm, so ``runs/ppo/ppo.zip``); ``--out`` may never be the shipped agents' folder
+(``train/agents``), so no run overwrites a shipped agent under any name: ship a trained agent
+with ``python -m train.ship``, which is the one writer of that folder.
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import time
 from pathlib import Path
 
 from train.agent import ALGOS
@@ -32,11 +32,6 @@ class _OneLineParser(argparse.ArgumentParser):
 
     def error(self, message: str):  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def default_name(algo: str) -> str:
-    """``ALGO-YYYYmmdd-HHMMSS`` (UTC now): never a shipped agent's name."""
-    return f"{algo.lower()}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"
 
 
 def check_args(args: argparse.Namespace) -> None:
@@ -76,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the model, the training envs and torch (0)")
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: the config's n_envs)")
     p.add_argument("--out", default="runs", help="output folder (runs)")
-    p.add_argument("--name", default=None, help="agent name (default: ALGO-YYYYmmdd-HHMMSS, UTC)")
+    p.add_argument("--name", default=None, help="agent name (default: the algorithm); --out may not be the shipped folder")
     p.add_argument("--resume", default=None, metavar="CHECKPOINT", help="continue training a saved zip (its card's stats too)")
     p.add_argument("--tensorboard", default=None, metavar="DIR", help="write TensorBoard logs to DIR")
     p.add_argument("--progress-bar", action="store_true", help="show SB3's progress bar (needs tqdm and rich)")
@@ -102,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         path = train(args.algo, config=args.config, timesteps=args.timesteps, seed=args.seed, n_envs=args.n_envs,
-                     out=args.out, name=args.name or default_name(args.algo), resume=args.resume, tensorboard=args.tensorboard,
+                     out=args.out, name=args.name, resume=args.resume, tensorboard=args.tensorboard,
                      progress_bar=args.progress_bar, eval_freq=args.eval_freq, eval_seeds=args.eval_seeds,
                      eval_scored_s=args.eval_scored_s, verbose=0 if args.quiet else 1,
                      command=command_line() if argv is None else "ahc-train " + " ".join(argv))

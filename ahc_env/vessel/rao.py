@@ -14,6 +14,7 @@ Conventions (those of the study's panel-code table, which the shipped KCS table 
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import os
 from dataclasses import dataclass
@@ -98,7 +99,7 @@ class RaoTable:
         if not np.isfinite(b):
             raise ValueError(f"heading_deg must be finite, got {heading_deg!r}")
         b = _wrap_deg(b)
-        headings, rao = self._full_circle()
+        headings, rao = self._circle
         arc = self.uncovered_arc()
         if arc is not None and _in_arc(b, arc):
             raise ValueError(
@@ -125,12 +126,17 @@ class RaoTable:
         consecutive headings. Otherwise the arc from the last heading round to the first
         (``end_deg`` may exceed 360: the arc passes 0 deg).
         """
-        headings, _ = self._full_circle()
+        headings, _ = self._circle
         wrap = headings[0] + 360.0 - headings[-1]
         widest = float(np.max(np.diff(headings))) if headings.size > 1 else 0.0
         if headings.size > 1 and wrap <= widest + 1e-9:
             return None
         return float(headings[-1]), float(headings[0] + 360.0)
+
+    @functools.cached_property
+    def _circle(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        # built once per table: at_heading runs at every reset
+        return self._full_circle()
 
     def _full_circle(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         mirrored = (360.0 - self.heading_deg) % 360.0
