@@ -36,9 +36,6 @@ import numpy as np
 TRUST_FLAG = "--trust-agent"
 #: Modules (and their submodules) from which ``policy_kwargs`` may name classes.
 SAFE_CLASS_MODULES = ("torch.nn", "torch.optim", "stable_baselines3", "sb3_contrib", "train.policies")
-#: Serialized entries reset to None on an untrusted load (training state only).
-_RESET_TO_NONE = ("_last_obs", "_last_episode_starts", "_last_original_obs", "rollout_buffer_class",
-                  "replay_buffer_class", "action_noise", "env", "_vec_normalize_env")
 _CLASS_RE = re.compile(r"<class '([A-Za-z_][\w.]*)'>")
 _CALL_RE = re.compile(r"(\w+)\((.*)\)")
 
@@ -154,9 +151,10 @@ def _rebuild(key: str, item: dict[str, Any], data: dict[str, Any], algo_cls: typ
         return _schedule(kind, desc)
     if key == "train_freq":
         return 1  # SB3 rebuilds TrainFreq(1, "step"): it only paces training
-    if key in _RESET_TO_NONE:
-        return None
-    return None  # an entry SB3 may add later: training state, unused by predict
+    # _last_obs, _last_episode_starts, _last_original_obs, rollout/replay_buffer_class,
+    # action_noise and whatever else SB3 pickles: training state that predict does not read (a
+    # model that did need one fails to build, which _load reports in one line)
+    return None
 
 
 def _class_name(text: str) -> str:

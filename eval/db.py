@@ -307,6 +307,11 @@ def _readonly_uri(p: Path) -> str:
     uri = p.absolute().as_uri() + "?mode=ro"
     shm_ready = all(os.access(f"{p}-{suffix}", os.R_OK) for suffix in ("wal", "shm"))
     if not os.access(p.absolute().parent, os.W_OK) and not shm_ready:
+        wal = Path(f"{p}-wal")
+        if wal.exists() and wal.stat().st_size > 0:
+            # immutable would ignore the rows still in the WAL: refuse rather than show stale ones
+            raise DatabaseError(f"{os.fspath(p)!r} has rows in {os.fspath(wal)!r} that a read-only folder without its "
+                                "-shm file cannot read; copy the .db and its -wal file to a writable folder")
         uri += "&immutable=1"
     return uri
 

@@ -356,3 +356,26 @@ def test_a_truncated_zip_is_one_value_error(clean_zip, tmp_path, cut):
         with pytest.raises(ValueError, match="cut.zip") as err:
             load_sb3_zip(PPO, path, trust=trust)
         assert "\n" not in str(err.value)
+
+
+def test_read_only_folder_with_rows_left_in_the_wal_is_refused(tmp_path, monkeypatch):
+    import shutil
+
+    from eval import db as dbmod
+
+    src, dst = tmp_path / "src", tmp_path / "ro"
+    src.mkdir()
+    dst.mkdir()
+    _store(src / "a.db")
+    writer = sqlite3.connect(src / "a.db")
+    writer.execute("PRAGMA wal_autocheckpoint = 0")
+    writer.execute("UPDATE runs SET policy = 'mpc'")
+    writer.commit()  # the change lives in a.db-wal until a checkpoint
+    shutil.copy(src / "a.db", dst / "a.db")
+    shutil.copy(src / "a.db-wal", dst / "a.db-wal")
+    writer.close()
+    real_access = os.access
+    monkeypatch.setattr(dbmod.os, "access", lambda p, mode: False if mode == os.W_OK and
+                        os.fspath(p).startswith(os.fspath(dst)) else real_access(p, mode))
+    with pytest.raises(dbmod.DatabaseError, match="has rows in"):
+        dbmod.open_db(dst / "a.db", create=False)

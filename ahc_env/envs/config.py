@@ -6,8 +6,8 @@ import dataclasses
 import math
 import os
 from collections.abc import Mapping
-from pathlib import Path
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from ahc_env._validation import checked_keywords, require_finite, require_in_range, require_int, require_positive
@@ -116,10 +116,6 @@ class AHCConfig:
             geometry = crane
         else:
             _require_mapping("crane", crane, CraneGeometry)
-            names = {f.name for f in dataclasses.fields(CraneGeometry)}
-            unknown = sorted(set(crane or {}) - names)
-            if unknown:
-                raise ValueError(f"crane got unknown keys {unknown}; allowed: {sorted(names)}")
             geometry = CraneGeometry(**dict(crane or {}))
 
         preview_steps = require_int("preview_steps", preview_steps, 0)
