@@ -379,3 +379,18 @@ def test_read_only_folder_with_rows_left_in_the_wal_is_refused(tmp_path, monkeyp
                         os.fspath(p).startswith(os.fspath(dst)) else real_access(p, mode))
     with pytest.raises(dbmod.DatabaseError, match="has rows in"):
         dbmod.open_db(dst / "a.db", create=False)
+
+
+@pytest.mark.parametrize("name", ["ppo", "sac"])
+def test_shipped_agents_load_untrusted_and_predict_as_sb3_loads_them(name):
+    import stable_baselines3 as sb3
+
+    from ahc_env.sb3_zip import load_sb3_zip
+
+    path = Path(__file__).resolve().parents[1] / "train" / "agents" / f"{name}.zip"
+    cls = getattr(sb3, name.upper())
+    extra = {"buffer_size": 1} if name == "sac" else {}  # no 300k-step replay buffer for a prediction
+    obs = np.random.default_rng(2).normal(size=(50, 9)).astype(np.float32)
+    ours, theirs = load_sb3_zip(cls, path, **extra), cls.load(path, device="cpu", **extra)
+    assert type(ours.policy) is type(theirs.policy)
+    assert np.array_equal(ours.predict(obs, deterministic=True)[0], theirs.predict(obs, deterministic=True)[0])
