@@ -12,7 +12,9 @@ from typing import Any
 from ahc_env._validation import require_finite, require_in_range, require_positive
 from ahc_env.plant import WinchParams
 from ahc_env.sea.noise import PAPER_DISTURBANCE, PAPER_NOISE, FlatBand
+from ahc_env.sea.spreading import require_spreading
 from ahc_env.sea.spectra import SEA_STATES, SeaState, sea_state_from
+from ahc_env.sensors.mru import MRU_PRESETS, MRUParams, mru_params_from
 from ahc_env.vessel.motion import CraneGeometry
 from ahc_env.vessel.rao import RaoTable, read_rao_csv
 
@@ -59,6 +61,8 @@ class AHCConfig:
     command_penalty: float = 1e-3
     record_s: float = 1000.0
     setpoint_step: tuple[float, float, float] | None = None
+    mru: MRUParams = MRU_PRESETS["ideal"]
+    spreading_s: float | None = None
 
     @classmethod
     def from_kwargs(
@@ -82,6 +86,8 @@ class AHCConfig:
         command_penalty: float = 1e-3,
         record_s: float = 1000.0,
         setpoint_step: tuple[float, float, float] | None = None,
+        mru: str | Mapping[str, float] | MRUParams | None = "ideal",
+        spreading_s: float | None = None,
     ) -> "AHCConfig":
         """Parse and validate the env's keyword arguments (ValueError names the argument)."""
         sea = sea_state_from(sea_state)
@@ -90,9 +96,16 @@ class AHCConfig:
         control = require_positive("control_dt", control_dt, "s")
         disturbance_band = _band("disturbance", disturbance, {"paper": PAPER_DISTURBANCE}, PAPER_DISTURBANCE)
         noise_band = _band("noise", noise, PAPER_NOISE, PAPER_NOISE["low"])
+        sensor = mru_params_from(mru)
         if sim_dt is None:
-            sim_dt = default_sim_dt(control, disturbance_band is not None or noise_band is not None)
+            sim_dt = default_sim_dt(control, disturbance_band is not None or noise_band is not None
+                                    or not sensor.is_ideal)
         sim = require_positive("sim_dt", sim_dt, "s")
+        if sensor.output_rate_hz is not None and sensor.output_rate_hz * sim > 1.0 + 1e-9:
+            raise ValueError(
+                f"mru output_rate_hz ({sensor.output_rate_hz}) must not exceed the plant's rate "
+                f"1/sim_dt = {1.0 / sim:.6g} Hz; lower it or pass a smaller sim_dt"
+            )
         ratio = control / sim
         if sim > control or abs(ratio - round(ratio)) > 1e-9 * ratio:
             raise ValueError(f"control_dt ({control}) must be a whole multiple of sim_dt ({sim})")
@@ -138,6 +151,7 @@ class AHCConfig:
             rope_travel_m=require_positive("rope_travel_m", rope_travel_m, "m"),
             command_penalty=require_in_range("command_penalty", command_penalty, 0.0, 1e3),
             record_s=record, setpoint_step=setpoint_step,
+            mru=sensor, spreading_s=require_spreading(spreading_s),
         )
 
     @property

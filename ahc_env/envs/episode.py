@@ -15,7 +15,9 @@ from ahc_env.envs.config import RECORD_DT_S, AHCConfig
 from ahc_env.plant import WinchDiscretization, WinchParams, discretize
 from ahc_env.sea.record import SampledSignal
 from ahc_env.sea.spectra import SeaState
+from ahc_env.sensors.mru import MRUOutput, mru_measure
 from ahc_env.vessel import CraneGeometry, expected_net_heave_rms, kcs_rao, simulate_vessel_motion
+from ahc_env.vessel.motion import expected_short_crested_rms
 from ahc_env.vessel.rao import RaoTable
 
 
@@ -32,7 +34,9 @@ class Episode:
     net_heave : SampledSignal
         ``z_winch`` over the record, m; the reference is its negative.
     mru : ndarray, shape (n_steps + 1, 3)
-        ``z_winch`` and its first two derivatives at the control instants (m, m/s, m/s^2).
+        What the motion reference unit shows at the control instants: heave (m), heave rate
+        (m/s), acceleration (m/s^2). With the ideal unit (``mru="ideal"``) these are ``z_winch``
+        and its exact derivatives; otherwise the sensor model's output (:attr:`mru_output`).
     preview : ndarray, shape (n_steps + 1, preview_steps)
         ``z_winch`` at ``t + j preview_dt``, ``j = 1..preview_steps``, m.
     disturbance : ndarray, shape (n_steps, n_sub)
@@ -45,6 +49,9 @@ class Episode:
         reference for the rope is ``-z_winch + setpoint``.
     heave_scale_m : float
         Spectral rms of ``z_winch`` in these conditions; the reward's unit of payload motion.
+    mru_output : MRUOutput or None
+        The non-ideal unit's output samples (``mru_output.at(t)`` gives what it shows at any
+        instant, e.g. every plant instant of a 1 kHz controller); ``None`` for the ideal unit.
     """
 
     sea: SeaState
@@ -57,6 +64,7 @@ class Episode:
     noise: np.ndarray
     setpoint: np.ndarray
     heave_scale_m: float
+    mru_output: MRUOutput | None = None
 
 
 @lru_cache(maxsize=64)
@@ -69,14 +77,22 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence) -> Episode:
     """Draw one episode's conditions and signals from ``seed`` (the vessel: ``config.rao``, by
     default the shipped KCS table)."""
     rao = config.rao or kcs_rao()
-    conditions_ss, waves_ss, disturbance_ss, noise_ss = seed.spawn(4)
+    # The MRU's noise is the fifth child: spawn(5) hands out the same first four as spawn(4),
+    # so the sea, disturbance and noise do not change when the sensor model is turned on.
+    conditions_ss, waves_ss, disturbance_ss, noise_ss, mru_ss = seed.spawn(5)
     sea, heading, winch, setpoint_step = _conditions(config, np.random.default_rng(conditions_ss))
 
     entropy = waves_ss.entropy
     z = _net_heave(sea, heading, config.record_s, config.crane, rao,
-                   tuple(entropy) if isinstance(entropy, (list, tuple, np.ndarray)) else entropy, waves_ss.spawn_key)
+                   tuple(entropy) if isinstance(entropy, (list, tuple, np.ndarray)) else entropy, waves_ss.spawn_key,
+                   config.spreading_s)
     t = np.arange(config.n_steps + 1) * config.control_dt
-    mru = np.stack([z.evaluate(t, order) for order in range(3)], axis=1)
+    if config.mru.is_ideal:
+        mru_output = None
+        mru = np.stack([z.evaluate(t, order) for order in range(3)], axis=1)
+    else:
+        mru_output = mru_measure(z, config.mru, config.episode_s, np.random.default_rng(mru_ss))
+        mru = mru_output.at(t)
     lead = np.arange(1, config.preview_steps + 1) * config.preview_dt
     preview = z.evaluate(t[:, None] + lead[None, :]) if config.preview_steps else np.zeros((t.size, 0))
 
@@ -95,17 +111,23 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence) -> Episode:
         t_on, t_off, height = setpoint_step
         t_plant = np.arange(n_plant + 1) * config.sim_dt
         setpoint[(t_plant >= t_on - 1e-9) & (t_plant < t_off - 1e-9)] = height
-    scale = expected_net_heave_rms(rao, sea, heading, config.crane, n_points=4001)
-    return Episode(sea, heading, winch, z, mru, preview, disturbance, noise, setpoint, max(scale, 1e-6))
+    if config.spreading_s is None:
+        scale = expected_net_heave_rms(rao, sea, heading, config.crane, n_points=4001)
+    else:
+        scale = expected_short_crested_rms(rao, sea, heading, config.spreading_s, config.crane, n_points=4001)
+    return Episode(sea, heading, winch, z, mru, preview, disturbance, noise, setpoint, max(scale, 1e-6),
+                   mru_output)
 
 
 @lru_cache(maxsize=4)
 def _net_heave(sea: SeaState, heading: float, record_s: float, crane: CraneGeometry, rao: RaoTable,
-               entropy: int | tuple[int, ...], spawn_key: tuple[int, ...]) -> SampledSignal:
+               entropy: int | tuple[int, ...], spawn_key: tuple[int, ...],
+               spreading_s: float | None = None) -> SampledSignal:
     # Scenarios that differ only in the winch, disturbance or noise share their sea (each part
     # has its own seed), so the leaderboard draws each record once; the cache key is the seed.
     seed = np.random.SeedSequence(list(entropy) if isinstance(entropy, tuple) else entropy, spawn_key=spawn_key)
-    motion = simulate_vessel_motion(sea, heading, record_s, np.random.default_rng(seed), rao, RECORD_DT_S, crane)
+    motion = simulate_vessel_motion(sea, heading, record_s, np.random.default_rng(seed), rao, RECORD_DT_S, crane,
+                                    spreading_s=spreading_s)
     return motion.net_heave
 
 

@@ -15,7 +15,8 @@ import numpy as np
 from ahc_env._validation import require_finite, require_in_range, require_positive
 from ahc_env.sea.record import SampledSignal
 from ahc_env.sea.spectra import SeaState
-from ahc_env.sea.waves import draw_components, grid_size, synthesize_elevation
+from ahc_env.sea.spreading import direction_bins, draw_directions, require_spreading
+from ahc_env.sea.waves import WaveComponents, draw_components, grid_size, synthesize_elevation
 from ahc_env.vessel.rao import RaoTable
 
 
@@ -141,6 +142,7 @@ def simulate_vessel_motion(
     dt_s: float = 0.1,
     crane: CraneGeometry | None = None,
     n_components: int | None = None,
+    spreading_s: float | None = None,
 ) -> VesselMotion:
     """One realisation of the study's pipeline: eqs. 2-4 for the waves, then eqs. 5-6.
 
@@ -161,7 +163,91 @@ def simulate_vessel_motion(
         Winch position; the study's by default.
     n_components : int, optional
         Number of wave components; the study's ``duration / dt + 1`` by default.
+    spreading_s : float, optional
+        cos-2s spreading parameter of a short-crested sea (:mod:`ahc_env.sea.spreading`);
+        ``None`` (default) is the long-crested sea of the study, computed exactly as before.
+        The phases and frequencies are drawn first either way, so a short-crested sea keeps the
+        long-crested one's components and only adds their directions (drawn next from ``rng``).
     """
+    spreading = require_spreading(spreading_s)
     n_steps = grid_size(duration_s, dt_s)
     components = draw_components(sea, duration_s, rng, n_components or n_steps + 1)
-    return vessel_motion(synthesize_elevation(components, dt_s), dt_s, rao, heading_deg, crane)
+    if spreading is None:
+        return vessel_motion(synthesize_elevation(components, dt_s), dt_s, rao, heading_deg, crane)
+    directions = draw_directions(components.omega_rad_s.size, spreading, rng)
+    return short_crested_motion(components, directions, dt_s, rao, heading_deg, crane)
+
+
+def short_crested_motion(
+    components: WaveComponents,
+    directions_deg: np.ndarray,
+    dt_s: float,
+    rao: RaoTable,
+    heading_deg: float,
+    crane: CraneGeometry | None = None,
+) -> VesselMotion:
+    """Motions of a short-crested sea: each component through the RAO of its own direction.
+
+    Component ``n`` of eq. 4 arrives from ``heading_deg + directions_deg[n]``; every DOF is
+    ``sum_n A_n |H(w_n, beta_n)| cos(w_n t + phi_n + arg H(w_n, beta_n))``, synthesised exactly
+    at ``t = k dt`` (:func:`~ahc_env.sea.waves.synthesize_elevation`), and the net heave follows
+    eq. 6 per component. The elevation is that of the components at the body origin.
+    """
+    crane = crane or CraneGeometry()
+    directions = np.asarray(directions_deg, dtype=float)
+    if directions.shape != components.omega_rad_s.shape or not np.all(np.isfinite(directions)):
+        raise ValueError("directions_deg must hold one finite direction per wave component")
+    w = components.omega_rad_s
+    h = {dof: np.zeros(w.size, dtype=complex) for dof in ("heave", "roll", "pitch")}
+    bins, index = np.unique(directions, return_inverse=True)
+    for j, direction in enumerate(bins):
+        sel = index == j
+        at = transfer_any_heading(rao, w[sel], heading_deg + float(direction))
+        for dof in h:
+            h[dof][sel] = at[dof]
+    h["net_heave"] = crane.net_heave_transfer(h["heave"], h["roll"], h["pitch"])
+
+    def record(transfer: np.ndarray | None) -> SampledSignal:
+        c = components.amplitude_m * (1.0 if transfer is None else transfer)
+        comp = WaveComponents(w, np.abs(c), components.phase_rad + np.angle(c), components.d_omega_rad_s)
+        return SampledSignal(synthesize_elevation(comp, dt_s), dt_s)
+
+    return VesselMotion(wave=record(None), **{dof: record(h[dof]) for dof in h})
+
+
+def expected_short_crested_rms(
+    rao: RaoTable, sea: SeaState, heading_deg: float, spreading_s: float,
+    crane: CraneGeometry | None = None, n_points: int = 4001,
+) -> float:
+    """Spectral rms of net heave in a cos-2s sea: ``sqrt(sum_j p_j integral |H(w, beta + theta_j)|^2 S dw)``, m.
+
+    ``p_j`` are the probabilities of the direction bins the components are drawn on
+    (:func:`~ahc_env.sea.spreading.direction_bins`).
+    """
+    centres, p = direction_bins(require_spreading(spreading_s))
+    keep = p > 1e-12 * p.max()
+    crane = crane or CraneGeometry()
+    w = np.linspace(rao.omega_rad_s[0], rao.omega_rad_s[-1], n_points)
+    density = sea.spectrum(w)
+    var = 0.0
+    for c, pj in zip(centres[keep], p[keep]):
+        h = transfer_any_heading(rao, w, heading_deg + float(c))
+        transfer = crane.net_heave_transfer(h["heave"], h["roll"], h["pitch"])
+        var += pj * float(np.trapezoid(np.abs(transfer) ** 2 * density, w))
+    return math.sqrt(var)
+
+
+def transfer_any_heading(rao: RaoTable, omega_rad_s: np.ndarray, heading_deg: float) -> dict[str, np.ndarray]:
+    """:meth:`RaoTable.transfer` at any heading on the circle.
+
+    A spread sea reaches every heading, including those between a table's last mirrored heading
+    and 360 deg that ``RaoTable.at_heading`` may not bracket; there the port-starboard mirror
+    ``360 - b`` (roll negated) is used, the symmetry the table itself relies on.
+    """
+    b = float(heading_deg) % 360.0
+    try:
+        return rao.transfer(omega_rad_s, b)
+    except ValueError:
+        out = rao.transfer(omega_rad_s, (360.0 - b) % 360.0)
+        out["roll"] = -out["roll"]
+        return out
