@@ -1,6 +1,7 @@
 """Benchmark AHC-v0 steps/s.
 
-1. A single env through ``gym.make`` against ``CartPole-v1`` in the same run (goal: ratio >= 1).
+1. A single env through ``gym.make`` against ``CartPole-v1`` in the same run (goal: ratio >= 1),
+   with the ideal motion sensor and with ``mru="realistic"`` (goal: ratio >= 1 too).
 2. The native batched env against gymnasium's ``SyncVectorEnv`` of single envs at 1024 envs
    (goal: >= 100x).
 
@@ -56,12 +57,15 @@ def main() -> None:
     kwargs = {"episode_s": 1000.0}
     # Alternate the two in rounds and keep each one's best: other jobs on the machine then
     # slow both alike instead of skewing the ratio.
-    ahc = cart = 0.0
+    ahc = cart = mru = 0.0
     for _ in range(args.rounds):
         ahc = max(ahc, single_steps_per_s("AHC-v0", args.steps, **kwargs))
+        mru = max(mru, single_steps_per_s("AHC-v0", args.steps, mru="realistic", **kwargs))
         cart = max(cart, single_steps_per_s("CartPole-v1", args.steps))
     print(f"single env: AHC-v0 {ahc:,.0f} steps/s ({1e6 / ahc:.1f} us), CartPole-v1 {cart:,.0f} steps/s "
           f"({1e6 / cart:.1f} us); ratio {ahc / cart:.2f}")
+    print(f"single env, mru='realistic' (plant at 0.01 s): AHC-v0 {mru:,.0f} steps/s ({1e6 / mru:.1f} us); "
+          f"ratio to CartPole-v1 {mru / cart:.2f}")
 
     n = args.num_envs
     vec_kwargs = {"episode_s": 100.0, "record_s": 200.0}

@@ -108,6 +108,15 @@ class AHCEnv(gym.Env):
       ``[t_on, t_off)`` (the study's offset tracking, Fig. 13); ``None`` by default.
     - ``record_s``: length of the wave record drawn per reset (>= the episode; 1000 s default,
       which resolves the roll resonance as finely as a 1000 s study record).
+    - ``mru``: the motion sensor behind observations 4-6. ``"ideal"`` (default, the paper): the
+      exact net heave and its derivatives. ``"realistic"``: a motion reference unit that
+      double-integrates a noisy, biased accelerometer at the crane tip through a 3rd-order
+      200 s high-pass heave filter, output held at 100 Hz with 5 ms latency (about 3 cm rms
+      heave error in the moderate sea); or a mapping overriding fields of
+      :class:`~ahc_env.sensors.MRUParams` (each documented with its source). A non-ideal unit
+      makes the default ``sim_dt`` 0.01 s; its output rate may not exceed ``1 / sim_dt``.
+    - ``spreading_s``: cos-2s directional spreading of a short-crested sea (e.g. 10 for wind
+      sea, 75 for swell); ``None`` (default) is the paper's long-crested sea.
     - ``render_mode``: ``None`` or ``"rgb_array"``.
 
     ## Info
