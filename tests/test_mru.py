@@ -10,7 +10,7 @@ import pytest
 from scipy import signal
 
 from ahc_env.envs.config import AHCConfig
-from ahc_env.envs.episode import draw_episode
+from ahc_env.envs.episode import draw_episode, measured_heave
 from ahc_env.metrics import SCORE_WINDOW_S
 from ahc_env.sea.record import SampledSignal
 from ahc_env.sea.spectra import SEA_STATES
@@ -153,6 +153,8 @@ def test_turning_the_mru_on_keeps_the_sea_and_is_reproducible():
     t = np.arange(ideal.mru.shape[0]) * 0.05
     for order in range(3):
         np.testing.assert_array_equal(ideal.mru[:, order], ideal.net_heave.evaluate(t, order))
+    np.testing.assert_array_equal(measured_heave(ideal, t), ideal.mru)
+    np.testing.assert_array_equal(measured_heave(real, t), real.mru)  # the env shows what a controller gets
 
 
 @pytest.mark.parametrize("spec, key", [

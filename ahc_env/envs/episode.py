@@ -114,7 +114,7 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence) -> Episode:
     if config.spreading_s is None:
         scale = expected_net_heave_rms(rao, sea, heading, config.crane, n_points=4001)
     else:
-        scale = expected_short_crested_rms(rao, sea, heading, config.spreading_s, config.crane, n_points=4001)
+        scale = _short_crested_scale(rao, sea, heading, config.spreading_s, config.crane)
     return Episode(sea, heading, winch, z, mru, preview, disturbance, noise, setpoint, max(scale, 1e-6),
                    mru_output)
 
@@ -129,6 +129,27 @@ def _net_heave(sea: SeaState, heading: float, record_s: float, crane: CraneGeome
     motion = simulate_vessel_motion(sea, heading, record_s, np.random.default_rng(seed), rao, RECORD_DT_S, crane,
                                     spreading_s=spreading_s)
     return motion.net_heave
+
+
+def measured_heave(episode: Episode, t_s: np.ndarray) -> np.ndarray:
+    """What the episode's motion sensor shows at times ``t_s``: heave (m), heave rate (m/s) and
+    acceleration (m/s^2), shape ``(len(t_s), 3)``.
+
+    The non-ideal unit's held, delayed output (:meth:`MRUOutput.at`), or for the ideal unit the
+    exact net heave and its derivatives: the signals a causal controller may feed forward at
+    any rate (the env's observation holds the same at its control instants).
+    """
+    t = np.asarray(t_s, dtype=float)
+    if episode.mru_output is not None:
+        return episode.mru_output.at(t)
+    return np.stack([episode.net_heave.evaluate(t, order) for order in range(3)], axis=1)
+
+
+@lru_cache(maxsize=64)
+def _short_crested_scale(rao: RaoTable, sea: SeaState, heading: float, spreading_s: float,
+                         crane: CraneGeometry) -> float:
+    # A sum over some 300 direction bins (about 0.5 s): computed once per condition.
+    return expected_short_crested_rms(rao, sea, heading, spreading_s, crane, n_points=4001)
 
 
 def _conditions(config: AHCConfig, rng: np.random.Generator
