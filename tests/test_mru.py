@@ -11,7 +11,6 @@ from scipy import signal
 
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.episode import draw_episode, measured_heave
-from ahc_env.metrics import SCORE_WINDOW_S
 from ahc_env.sea.record import SampledSignal
 from ahc_env.sea.spectra import SEA_STATES
 from ahc_env.sensors import (
@@ -24,6 +23,7 @@ from ahc_env.sensors import (
     mru_params_from,
     noise_heave_variance,
 )
+from ahc_env.sensors.accuracy import heave_error, heave_spec_m
 from ahc_env.vessel import kcs_rao, simulate_vessel_motion
 
 REALISTIC = MRU_PRESETS["realistic"]
@@ -116,25 +116,16 @@ def test_sample_and_hold_with_latency():
         out.at(np.array([150.0]))
 
 
-def seas_for_spec():
-    return [("slight", SEA_STATES["slight"]), ("moderate", SEA_STATES["moderate"]), ("rough", SEA_STATES["rough"])]
-
-
 @pytest.mark.parametrize("name", ["slight", "moderate", "rough"])
 def test_realistic_preset_meets_its_specification(name):
-    # "5 cm or 5 %, whichever is larger" read as rms error against 5 % of the significant heave
-    # (4 rms): the scored window of an evaluation-length episode, on seeds the preset was not
-    # chosen on.
+    # "5 cm or 5 %, whichever is larger", the percentage of the significant heave (4 rms), on
+    # evaluation-length episodes of seeds the preset was not chosen on (a 2000 s record keeps
+    # the test short; the README's table uses the evaluation seeds and 10000 s records).
     config = AHCConfig.from_kwargs(sea_state=name, mru="realistic", episode_s=1060.0, control_dt=0.01,
                                    sim_dt=0.01, record_s=2000.0)
     for seed in (101, 202):
-        ep = draw_episode(config, np.random.SeedSequence([77, seed]))
-        t = np.arange(ep.mru.shape[0]) * config.control_dt
-        window = (t >= SCORE_WINDOW_S[0]) & (t <= SCORE_WINDOW_S[1])
-        truth = ep.net_heave.evaluate(t[window])
-        err = math.sqrt(np.mean((ep.mru[window, 0] - truth) ** 2))
-        spec = max(0.05, 0.05 * 4 * math.sqrt(np.mean(truth**2)))
-        assert err <= spec
+        err, z_rms = heave_error(draw_episode(config, np.random.SeedSequence([77, seed])), config.control_dt)
+        assert err <= heave_spec_m(z_rms) == max(0.05, 0.2 * z_rms)
         if name == "moderate":
             assert 0.01 <= err <= 0.05
 
