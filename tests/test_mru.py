@@ -124,10 +124,10 @@ def test_realistic_preset_meets_its_specification(name):
     config = AHCConfig.from_kwargs(sea_state=name, mru="realistic", episode_s=1060.0, control_dt=0.01,
                                    sim_dt=0.01, record_s=2000.0)
     for seed in (101, 202):
-        err, z_rms = heave_error(draw_episode(config, np.random.SeedSequence([77, seed])), config.control_dt)
-        assert err <= heave_spec_m(z_rms) == max(0.05, 0.2 * z_rms)
+        e = heave_error(draw_episode(config, np.random.SeedSequence([77, seed])), config.control_dt)
+        assert e.heave_m <= heave_spec_m(e.truth_m) == max(0.05, 0.2 * e.truth_m)
         if name == "moderate":
-            assert 0.01 <= err <= 0.05
+            assert 0.01 <= e.heave_m <= 0.05
 
 
 def test_turning_the_mru_on_keeps_the_sea_and_is_reproducible():

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -38,16 +39,39 @@ def heave_spec_m(z_rms_m: float) -> float:
     return max(SPEC_FLOOR_M, SPEC_FRACTION * 4.0 * z_rms_m)
 
 
+@dataclass(frozen=True)
+class HeaveError:
+    """Rms measurement errors over a window.
+
+    Attributes
+    ----------
+    heave_m : float
+        Rms of measured minus true heave, m.
+    truth_m : float
+        Rms of the true net heave, m (the spec's percentage refers to it).
+    rate_m_s : float
+        Rms of measured minus true heave rate, m/s.
+    """
+
+    heave_m: float
+    truth_m: float
+    rate_m_s: float
+
+
 def heave_error(episode: Episode, control_dt: float,
-                window_s: tuple[float, float] = SCORE_WINDOW_S) -> tuple[float, float]:
-    """``(rms heave error, rms true heave)`` in m at the control instants inside ``window_s``."""
+                window_s: tuple[float, float] = SCORE_WINDOW_S) -> HeaveError:
+    """The episode's MRU errors at the control instants inside ``window_s`` (s)."""
     t = np.arange(episode.mru.shape[0]) * control_dt
     inside = (t >= window_s[0] - 1e-9) & (t <= window_s[1] + 1e-9)
     if not inside.any():
         raise ValueError(f"window_s {window_s} holds no control instant of the episode")
     truth = episode.net_heave.evaluate(t[inside])
-    error = episode.mru[inside, 0] - truth
-    return math.sqrt(float(np.mean(error**2))), math.sqrt(float(np.mean(truth**2)))
+    rate = episode.net_heave.evaluate(t[inside], 1)
+
+    def rms(x: np.ndarray) -> float:
+        return math.sqrt(float(np.mean(x**2)))
+
+    return HeaveError(rms(episode.mru[inside, 0] - truth), rms(truth), rms(episode.mru[inside, 1] - rate))
 
 
 def evaluation_config(mru: object = "realistic", **env_kwargs: object) -> AHCConfig:
@@ -64,17 +88,19 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--mru", default="realistic")
     args = parser.parse_args()
-    print("| sea (135 deg) | rms z_winch (m) | heave error rms (cm), mean (range) | spec (cm) | within spec |")
-    print("|---|---|---|---|---|")
+    print("| sea (135 deg) | rms z_winch (m) | heave error rms (cm), mean (range) | spec (cm) | within spec "
+          "| heave-rate error rms (cm/s) |")
+    print("|---|---|---|---|---|---|")
     for label, kwargs in TABLE_CONDITIONS:
         config = evaluation_config(args.mru, **kwargs)
         rows = [heave_error(draw_episode(config, eval_seed(s)), config.control_dt) for s in range(args.seeds)]
-        errors = np.array([r[0] for r in rows])
-        specs = np.array([heave_spec_m(r[1]) for r in rows])
+        errors = np.array([r.heave_m for r in rows])
+        specs = np.array([heave_spec_m(r.truth_m) for r in rows])
         over = int(np.sum(errors > specs))
-        print(f"| {label} | {np.mean([r[1] for r in rows]):.3f} | {100 * errors.mean():.1f} "
+        print(f"| {label} | {np.mean([r.truth_m for r in rows]):.3f} | {100 * errors.mean():.1f} "
               f"({100 * errors.min():.1f}-{100 * errors.max():.1f}) | {100 * specs.mean():.1f} | "
-              f"{'yes' if over == 0 else f'no ({over}/{len(rows)} seeds over)'} |")
+              f"{'yes' if over == 0 else f'no ({over}/{len(rows)} seeds over)'} | "
+              f"{100 * np.mean([r.rate_m_s for r in rows]):.1f} |")
 
 
 if __name__ == "__main__":

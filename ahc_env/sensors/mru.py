@@ -258,6 +258,15 @@ def mru_measure(
     -------
     MRUOutput
         Samples at ``j / output_rate_hz`` (the record's spacing for a continuous unit).
+
+    Notes
+    -----
+    The periodic steady state is causal on the record's periodic extension: just after
+    ``t = 0`` the filter's memory (time constant ``2 / w_c`` for order 3, 64 s at the preset's
+    200 s corner) holds the record's *end*. The env's records are longer than their episodes
+    (1000 s for 200 s by default, 10000 s for 1060 s in evaluation), so that end lies beyond
+    the episode; a record only just longer than its episode would let the first minutes' heave
+    error carry a faint trace of the episode's last minutes.
     """
     span = require_positive("duration_s", duration_s, "s")
     period = net_heave.dt_s * net_heave.samples.size  # the period SampledSignal assumes
