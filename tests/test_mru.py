@@ -91,6 +91,21 @@ def test_noise_statistics_match_analytic_propagation(output):
         assert expected == pytest.approx(closed, rel=1e-3)
 
 
+def test_whole_unit_on_a_still_ship_shows_only_its_propagated_noise():
+    # The full chain (record, filter, noise, hold, latency) on a motionless crane tip: what the
+    # unit shows is its noise, with the analytic variance, plus an order-2 filter's bias offset.
+    still = SampledSignal(np.zeros(100001), 0.1)
+    params = dataclasses.replace(REALISTIC, output_rate_hz=10.0, filter_order=2, accel_bias_m_s2=1e-4)
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 9990.0, 0.05)
+    shown = np.concatenate([mru_measure(still, params, 9999.0, rng).at(t) for _ in range(20)])
+    offset = 1e-4 / params.corner_rad_s**2
+    assert np.mean(shown[:, 0]) == pytest.approx(offset, abs=0.3 * math.sqrt(noise_heave_variance(params) - offset**2))
+    for output in range(3):
+        assert np.var(shown[:, output]) == pytest.approx(noise_heave_variance(params, output) - (offset if output == 0 else 0.0) ** 2,
+                                                         rel=0.1)
+
+
 def test_bias_reaches_heave_only_through_an_order_two_filter():
     bias = 2e-3
     for order, offset in ((2, bias / (2 * math.pi / 200.0) ** 2), (3, 0.0), (4, 0.0)):
