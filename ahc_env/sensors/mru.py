@@ -88,6 +88,7 @@ class MRUParams:
         require_finite("accel_bias_m_s2", self.accel_bias_m_s2)
         if self.filter_order not in (0, *FILTER_ORDERS) or isinstance(self.filter_order, bool):
             raise ValueError(f"filter_order must be one of {[0, *FILTER_ORDERS]}, got {self.filter_order!r}")
+        object.__setattr__(self, "filter_order", int(self.filter_order))  # 3.0 from a config file is 3
         if self.filter_order:
             require_positive("filter_period_s", self.filter_period_s, "s")
         elif self.filter_period_s != math.inf:
