@@ -10,9 +10,19 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy import signal
 
-#: The scored window of SPEC section 3: the plant starts at rest at t = 0, so the first 60 s
-#: (start-up transient) are left out and 1000 s are scored.
-SCORE_WINDOW_S = (60.0, 1060.0)
+#: Start-up left out of every score (SPEC section 3): the plant starts at rest at t = 0, s.
+WARMUP_S = 60.0
+#: Seconds scored after the warm-up by default (SPEC section 3), s.
+SCORED_S = 1000.0
+#: The scored window of SPEC section 3, ``(WARMUP_S, WARMUP_S + SCORED_S)``, s.
+SCORE_WINDOW_S = (WARMUP_S, WARMUP_S + SCORED_S)
+
+
+def score_window(scored_s: float = SCORED_S) -> tuple[float, float]:
+    """The window scoring ``scored_s`` seconds after the start-up: ``(WARMUP_S, WARMUP_S + scored_s)``, s."""
+    if not scored_s > 0:
+        raise ValueError(f"scored_s must be positive, got {scored_s!r}")
+    return (WARMUP_S, WARMUP_S + float(scored_s))
 
 
 def rms(x: np.ndarray) -> float:

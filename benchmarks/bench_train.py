@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from train.agent import AGENTS_DIR
+from ahc_env.agent_card import agents_dir, algo_class
 from train.config import load_hyperparams
 from train.train import make_train_env
 
@@ -27,12 +27,10 @@ def training_steps_per_s(algo: str, steps: int, seed: int = 0) -> float:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from train.agent import _algo_class
-
     torch.set_num_threads(1)
     cfg = load_hyperparams(algo)
     env = make_train_env(cfg, cfg.n_envs, seed)
-    model = _algo_class(algo)(cfg.policy, env, seed=seed, device="cpu", verbose=0, **cfg.algo_kwargs)
+    model = algo_class(algo)(cfg.policy, env, seed=seed, device="cpu", verbose=0, **cfg.algo_kwargs)
     warm = int(cfg.algo_kwargs.get("learning_starts", 0)) + 2 * cfg.n_envs * int(cfg.algo_kwargs.get("n_steps", 1))
 
     class Clock(BaseCallback):
@@ -67,7 +65,7 @@ def main() -> None:
     for algo in args.algos:
         rate = training_steps_per_s(algo, args.steps)
         print(f"{algo}: {rate:,.0f} env steps/s during training (shipped hyperparameters, 1 torch thread)")
-    for curve in sorted(AGENTS_DIR.glob("*_curve.csv")):
+    for curve in sorted(agents_dir().glob("*_curve.csv")):
         name = curve.stem.removesuffix("_curve")
         hit = time_to_reach(curve)
         with open(curve) as fh:

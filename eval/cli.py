@@ -23,12 +23,22 @@ import math
 import sys
 import time
 from collections.abc import Sequence
+from contextlib import nullcontext
+from pathlib import Path
 from typing import Any
 
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
 import baselines
+from ahc_env.metrics import SCORED_S, WARMUP_S
+from eval import report
+from eval.db import default_db_path, open_db
 from eval.findings import check_findings
+from eval.policies import default_policy_specs, shipped_agent_names
 from eval.reproduce import reproduce
 from eval.scenarios import SCENARIOS, get_scenario
+from eval.suite import SUITE, run_one, run_suite, suite_units
 
 FORMATS = ("table", "json", "markdown")
 BOARD_FORMATS = ("table", "json", "csv", "markdown")
@@ -61,7 +71,8 @@ def _names(text: str) -> list[str]:
 
 def _overrides(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=_seed, default=0, help="evaluation seed (default 0)")
-    p.add_argument("--duration", type=_positive, default=1000.0, help="scored seconds after the 60 s start-up (1000)")
+    p.add_argument("--duration", type=_positive, default=SCORED_S,
+                   help=f"scored seconds after the {WARMUP_S:g} s start-up ({SCORED_S:g})")
     p.add_argument("--hs", type=_positive, help="override the significant wave height, m")
     p.add_argument("--tp", type=_positive, help="override the peak period, s")
     p.add_argument("--heading", type=float, help="override the wave heading, deg (180 = head seas)")
@@ -115,14 +126,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     p_rep = sub.add_parser("reproduce", help="Tables 4-6 of the study, ours beside the paper's")
     p_rep.add_argument("--histories", help="the study authors' net-heave records (.npz) instead of ours")
-    p_rep.add_argument("--duration", type=_positive, default=1000.0, help="scored seconds after the 60 s start-up")
+    p_rep.add_argument("--duration", type=_positive, default=SCORED_S,
+                       help=f"scored seconds after the {WARMUP_S:g} s start-up")
     p_rep.add_argument("--seed", type=_seed, default=0, help="evaluation seed of our records (default 0)")
     p_rep.add_argument("--controllers", help="comma-separated controller names (default: all)")
     p_rep.add_argument("--format", choices=FORMATS, default="table")
 
     p_find = sub.add_parser("findings", help="check the study's qualitative findings against our runs")
     p_find.add_argument("--histories", help="the study authors' records (.npz) instead of ours")
-    p_find.add_argument("--duration", type=_positive, default=1000.0, help="scored seconds after the 60 s start-up")
+    p_find.add_argument("--duration", type=_positive, default=SCORED_S,
+                       help=f"scored seconds after the {WARMUP_S:g} s start-up")
     p_find.add_argument("--seed", type=_seed, default=0, help="evaluation seed of our records (default 0)")
     p_find.add_argument("--format", choices=FORMATS, default="table")
     return parser
@@ -130,16 +143,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _console() -> Any:
     """A rich console; piped output gets a wide page instead of 80 columns."""
-    from rich.console import Console
-
     console = Console()
     return console if console.is_terminal else Console(width=220)
 
 
 def print_rows(rows: list[dict[str, Any]], fmt: str, columns: Sequence[str], title: str = "") -> None:
     """Print ``rows`` as a rich table, JSON, CSV or a markdown table."""
-    from eval import report
-
     if fmt == "table":
         _console().print(report.rich_table(rows, columns, title))
     else:
@@ -151,13 +160,9 @@ def _overrides_of(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _cmd_run(args: argparse.Namespace) -> None:
-    from eval.suite import run_one
-
     scenario = get_scenario(args.scenario, **_overrides_of(args))
     db = None
     if args.db:
-        from eval.db import open_db
-
         db = open_db(args.db)
     record = run_one(args.policy, scenario, args.seed, args.duration, _overrides_of(args))
     row = record.run_row()
@@ -172,15 +177,6 @@ def _cmd_run(args: argparse.Namespace) -> None:
 
 
 def _cmd_suite(args: argparse.Namespace) -> None:
-    from pathlib import Path
-
-    from rich.console import Console
-
-    from eval import report
-    from eval.db import default_db_path, open_db
-    from eval.policies import default_policy_specs
-    from eval.suite import SUITE, run_suite, suite_units
-
     t0 = time.perf_counter()
     db_path = Path(args.db) if args.db else default_db_path()
     db = open_db(db_path)
@@ -198,7 +194,7 @@ def _cmd_suite(args: argparse.Namespace) -> None:
     out.mkdir(parents=True, exist_ok=True)
     figures = []
     if not args.no_plots:
-        from eval.plots import write_figures
+        from eval.plots import write_figures  # lazy: matplotlib costs a second of start-up
 
         if not args.quiet:
             err.print(f"[dim]writing figures to {out}/ ...[/dim]")
@@ -218,12 +214,8 @@ def _cmd_suite(args: argparse.Namespace) -> None:
 
 
 def _progress(console: Any, total: int, quiet: bool) -> tuple[Any, Any]:
-    from contextlib import nullcontext
-
     if quiet:
         return nullcontext(), None
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
     bar = Progress(TextColumn("{task.description:<40}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                    console=console, transient=False)
     task = bar.add_task("ahc-eval suite", total=total)
@@ -235,15 +227,12 @@ def _progress(console: Any, total: int, quiet: bool) -> tuple[Any, Any]:
 
 
 def _cmd_leaderboard(args: argparse.Namespace) -> None:
-    from eval import report
-    from eval.db import open_db
-
     view = args.view or ("ranking" if args.format in ("table", "markdown") else "runs")
     with open_db(args.db, create=False) as db:
         rows = db.rows(latest=not args.all, policy=args.policy, knowledge=args.knowledge,
                        scenario=args.scenario if view == "runs" else None, duration_s=args.duration)
     if view == "runs":
-        print_rows(rows, args.format, report.RUN_COLUMNS[:-5] if args.format == "table" else report.RUN_COLUMNS,
+        print_rows(rows, args.format, report.RUN_TABLE_COLUMNS[:-5] if args.format == "table" else report.RUN_TABLE_COLUMNS,
                    title=f"ahc-eval runs ({len(rows)})")
         return
     ranked = report.ranking(rows, duration_s=args.duration)
@@ -261,8 +250,6 @@ def _cmd_leaderboard(args: argparse.Namespace) -> None:
 
 
 def _cmd_list() -> None:
-    from eval.policies import shipped_agent_names
-
     print("scenarios:")
     for sc in SCENARIOS.values():
         print(f"  {sc.name:<14} v{sc.version}  {sc.description}")
@@ -289,7 +276,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print_rows(rows, args.format,
                        ["sea_state", "controller", "rms_uncompensated_m", "rms_compensated_m",
                         "heave_compensation_pct", "paper_heave_compensation_pct", "difference_pct"],
-                       title=f"Heave compensation (Tables 4-6), {source}, 60-{60 + args.duration:g} s")
+                       title=f"Heave compensation (Tables 4-6), {source}, {WARMUP_S:g}-{WARMUP_S + args.duration:g} s")
         elif args.command == "findings":
             findings, _ = check_findings(args.histories, args.duration, args.seed)
             rows = [{"holds": "yes" if f.holds else "no", **f.as_dict()} for f in findings]

@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from ahc_env.policy import KNOWLEDGE
+
 #: Default database file, relative to the working directory.
 DEFAULT_DB = "ahc-eval.db"
 #: Environment variable naming another default file.
@@ -47,7 +49,7 @@ RUN_COLUMNS: dict[str, str] = {
     "suite_id": "TEXT NOT NULL",
     "policy": "TEXT NOT NULL",
     "policy_spec": "TEXT NOT NULL",
-    "knowledge": "TEXT NOT NULL CHECK (knowledge IN ('causal', 'preview', 'oracle'))",
+    "knowledge": "TEXT NOT NULL CHECK (knowledge IN (" + ", ".join(f"'{k}'" for k in KNOWLEDGE) + "))",
     "preview_s": "REAL NOT NULL",
     "control_dt": "REAL NOT NULL",
     "agent_sha256": "TEXT",

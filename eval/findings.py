@@ -17,10 +17,12 @@ from typing import Any
 import numpy as np
 
 import baselines
-from ahc_env.metrics import Score, rms, score, welch_psd
+from ahc_env.metrics import SCORED_S, Score, rms, welch_psd
 from ahc_env.sea.noise import PAPER_NOISE
 from baselines.base import LoopHistory, LoopInputs, episode_loop_inputs
+from eval.policies import as_policy
 from eval.reproduce import history_inputs, load_histories
+from eval.runners import Prepared, run_controller
 from eval.scenarios import eval_seed, get_scenario
 
 PAPER_FOUR = ("pd", "lqi", "mpc", "smc")
@@ -58,21 +60,26 @@ def case_inputs(case: str, scored_s: float, seed: int, histories: str | os.PathL
     return dataclasses.replace(base, noise=noise[: base.t_s.size])
 
 
-def check_findings(histories: str | os.PathLike[str] | None = None, scored_s: float = 1000.0,
+def check_findings(histories: str | os.PathLike[str] | None = None, scored_s: float = SCORED_S,
                    seed: int = 0) -> tuple[list[Finding], dict[str, dict[str, Score]]]:
-    """Run the four controllers on every case and test each finding; also return the scores."""
-    window = (60.0, 60.0 + scored_s)
+    """Run the four controllers on every case and test each finding; also return the scores.
+
+    Each run goes through :func:`eval.runners.run_controller` and is scored by
+    :func:`eval.metrics.run_metrics`, as on the leaderboard.
+    """
     scores: dict[str, dict[str, Score]] = {}
     runs: dict[str, dict[str, LoopHistory]] = {}
     noise_rms: dict[str, float] = {}
     for case in CASES:
         inputs = case_inputs(case, scored_s, seed, histories)
+        prepared = Prepared.records(inputs, get_scenario(case), scored_s)
+        window = prepared.window
         noise_rms[case] = rms(inputs.noise)
         scores[case], runs[case] = {}, {}
         for name in PAPER_FOUR:
-            h = baselines.make(name).run(inputs)
-            runs[case][name] = h
-            scores[case][name] = score(h.t_s, h.z_winch, h.rope, h.command, h.swash, window)
+            record = run_controller(as_policy(baselines.make(name)), prepared, keep_plot=False, keep_history=True)
+            runs[case][name] = record.history
+            scores[case][name] = record.score
 
     def hc(case: str) -> dict[str, float]:
         return {n: s.heave_compensation_pct for n, s in scores[case].items()}

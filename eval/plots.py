@@ -14,8 +14,11 @@ from typing import Any
 
 import numpy as np
 
+import baselines
 from ahc_env.metrics import welch_psd
-from eval.report import KNOWLEDGE_ORDER, base_name, ranking
+from ahc_env.policy import KNOWLEDGE
+from baselines.pd import loop_analysis, pd_transfer_function, plant_transfer_function
+from eval.report import base_name, ranking
 
 #: Baselines drawn in the per-policy figures (the study's four); variants appear only in tables.
 FIGURE_BASELINES = ("pd", "lqi", "mpc", "smc")
@@ -23,6 +26,7 @@ KNOWLEDGE_COLOURS = {"causal": "tab:blue", "preview": "tab:orange", "oracle": "t
 
 
 def _plt():
+    # Lazy: matplotlib takes about a second to import, and only the figures need it.
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -33,8 +37,6 @@ def _plt():
 
 def figure_policies(suite: Any) -> list[str]:
     """Policies drawn in the figures: the study's four, every agent or user policy, the oracle."""
-    import baselines
-
     names = [p.name for p in suite.policies]
     keep = [n for n in names if n in FIGURE_BASELINES or n not in baselines.NAMES]
     keep += [n for n in names if n == "oracle"]
@@ -169,8 +171,6 @@ def write_figures(suite: Any, out_dir: str | os.PathLike[str]) -> list[str]:
 
 def pd_loop_figure(path: str | os.PathLike[str]) -> str:
     """Fig. 8 analogue: |S| and |T| of the paper's PD loop, with its margins (python-control)."""
-    from baselines.pd import loop_analysis, pd_transfer_function, plant_transfer_function
-
     plt = _plt()
     loop = pd_transfer_function() * plant_transfer_function()
     w = np.logspace(-2, 3, 800)
@@ -212,7 +212,7 @@ def leaderboard_chart(rank_rows: Sequence[dict[str, Any]], path: str | os.PathLi
     a2.set_xscale("log")
     a2.set_xlabel("residual motion, 100 - composite (%), log")
     a2.grid(axis="x", alpha=0.3, which="both")
-    for k in KNOWLEDGE_ORDER:
+    for k in KNOWLEDGE:
         a1.bar(0, 0, color=KNOWLEDGE_COLOURS[k], label=k)
     a1.legend(fontsize=8, loc="lower left")
     fig.suptitle("Leaderboard: composite heave compensation over the suite")

@@ -29,8 +29,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 import baselines
+from ahc_env.agent_card import ALGOS, Agent, check_spaces, load_agent, shipped_agents
+from ahc_env.envs.config import AHCConfig
+from ahc_env.envs.core import observation_bounds
 from ahc_env.policy import check_knowledge
 from baselines.base import Controller
 
@@ -43,8 +47,9 @@ PREDICT_BATCH = 16
 
 
 @dataclass
-class Policy:
-    """A resolved policy.
+class PolicyEntry:
+    """A resolved policy: what the suite runs and how the leaderboard labels it (the object it
+    runs satisfies :class:`ahc_env.policy.Policy` or is a :class:`~baselines.base.Controller`).
 
     Attributes
     ----------
@@ -88,10 +93,6 @@ class Policy:
 
 def shipped_agent_names() -> list[str]:
     """Names of the agents shipped in ``train/agents/`` (empty until they are trained)."""
-    try:
-        from train.agent import shipped_agents
-    except ImportError:  # pragma: no cover - train is part of the package
-        return []
     return [n for n in shipped_agents() if n.lower() not in baselines.NAMES]
 
 
@@ -104,7 +105,7 @@ def valid_names_message() -> str:
     agents = shipped_agent_names()
     return (f"valid names: {', '.join(baselines.NAMES)}"
             + (f"; shipped agents: {', '.join(agents)}" if agents else "; shipped agents: none yet")
-            + "; or ALGO:PATH.zip (ALGO one of ppo, sac, td3, a2c, ddpg) or module:callable")
+            + f"; or ALGO:PATH.zip (ALGO one of {', '.join(ALGOS)}) or module:callable")
 
 
 def interface_kwargs(env_kwargs: dict[str, Any] | None) -> dict[str, Any]:
@@ -116,15 +117,13 @@ def _preview_s(kwargs: dict[str, Any]) -> float:
     return float(kwargs.get("preview_steps", 0)) * float(kwargs.get("preview_dt", 0.5))
 
 
-def _from_controller(ctrl: Controller, spec: str, name: str | None = None, sha: str | None = None) -> Policy:
-    return Policy(name=name or ctrl.name or spec, spec=spec, kind="controller", obj=ctrl,
+def _from_controller(ctrl: Controller, spec: str, name: str | None = None, sha: str | None = None) -> PolicyEntry:
+    return PolicyEntry(name=name or ctrl.name or spec, spec=spec, kind="controller", obj=ctrl,
                   knowledge=check_knowledge(ctrl.knowledge, f"controller {spec!r}"),
                   control_dt=float(ctrl.control_dt), preview_s=float(getattr(ctrl, "preview_s", 0.0)), sha256=sha)
 
 
-def _load_agent(spec: str) -> Policy:
-    from train.agent import load_agent
-
+def _load_agent(spec: str) -> PolicyEntry:
     return as_policy(load_agent(spec), spec)
 
 
@@ -138,7 +137,7 @@ def _source_sha(obj: Any) -> str | None:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _load_callable(spec: str) -> Policy:
+def _load_callable(spec: str) -> PolicyEntry:
     module_name, _, attr = spec.partition(":")
     if not module_name or not attr:
         raise ValueError(f"policy {spec!r}: a callable is given as module:callable")
@@ -163,12 +162,10 @@ def _load_callable(spec: str) -> Policy:
 
 def as_policy(obj: Any, spec: str | None = None, name: str | None = None,
               env_kwargs: dict[str, Any] | None = None, knowledge: str | None = None,
-              sha256: str | None = None) -> Policy:
+              sha256: str | None = None) -> PolicyEntry:
     """Wrap an object already in hand: a :class:`~baselines.base.Controller`, a loaded
-    :class:`train.agent.Agent`, or anything with ``predict`` (its ``env_kwargs``,
+    :class:`ahc_env.agent_card.Agent`, or anything with ``predict`` (its ``env_kwargs``,
     ``control_dt``, ``knowledge`` and ``supports_batch`` attributes are read when present)."""
-    from train.agent import Agent
-
     spec = spec or str(name or getattr(obj, "name", None) or type(obj).__name__)
     if isinstance(obj, Controller):
         return _from_controller(obj, spec, name or getattr(obj, "name", None), sha256)
@@ -178,7 +175,7 @@ def as_policy(obj: Any, spec: str | None = None, name: str | None = None,
     kwargs = interface_kwargs(env_kwargs if env_kwargs is not None else getattr(obj, "env_kwargs", None))
     if "control_dt" not in kwargs and getattr(obj, "control_dt", None):
         kwargs["control_dt"] = float(obj.control_dt)
-    return Policy(name=str(name or getattr(obj, "name", None) or spec), spec=spec,
+    return PolicyEntry(name=str(name or getattr(obj, "name", None) or spec), spec=spec,
                   kind="agent" if is_agent else "callable", obj=obj,
                   knowledge=check_knowledge(knowledge or getattr(obj, "knowledge", "causal"), f"policy {spec!r}"),
                   control_dt=float(kwargs.get("control_dt", 0.05)), preview_s=_preview_s(kwargs),
@@ -186,7 +183,7 @@ def as_policy(obj: Any, spec: str | None = None, name: str | None = None,
                   batched=is_agent or bool(getattr(obj, "supports_batch", False)))
 
 
-def resolve_policy(spec: str) -> Policy:
+def resolve_policy(spec: str) -> PolicyEntry:
     """The policy ``spec`` names (see the module docstring); ``ValueError`` listing the valid
     names when it names none."""
     text = str(spec).strip()
@@ -197,8 +194,6 @@ def resolve_policy(spec: str) -> Policy:
     if text in shipped_agent_names():
         return _load_agent(text)
     head = text.split(":", 1)[0].lower()
-    from train.agent import ALGOS
-
     if (":" in text and head in ALGOS) or text.endswith(".zip"):
         if not os.path.exists(text.split(":", 1)[1] if head in ALGOS and ":" in text else text):
             raise ValueError(f"policy {text!r}: no such agent file")
@@ -208,26 +203,19 @@ def resolve_policy(spec: str) -> Policy:
     raise ValueError(f"unknown policy {text!r}; {valid_names_message()}")
 
 
-def env_spaces(policy: Policy, scenario: Any) -> tuple[Any, Any]:
+def env_spaces(policy: PolicyEntry, scenario: Any) -> tuple[Any, Any]:
     """Observation and action spaces of ``AHC-v0`` in ``scenario`` with the policy's interface."""
-    from gymnasium import spaces
-
-    from ahc_env.envs.config import AHCConfig
-    from ahc_env.envs.core import observation_bounds
-
     config = AHCConfig.from_kwargs(**{**scenario.env_kwargs, **policy.env_kwargs})
     bound = observation_bounds(config)
     return spaces.Box(-bound, bound, dtype=np.float32), spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
 
 
-def check_policy_spaces(policy: Policy, scenario: Any) -> None:
+def check_policy_spaces(policy: PolicyEntry, scenario: Any) -> None:
     """Raise ``ValueError`` saying what differs between the policy's spaces and the env's."""
     if policy.kind == "controller":
         return
     obs_space, act_space = env_spaces(policy, scenario)
     if policy.kind == "agent":
-        from train.agent import check_spaces
-
         theirs = policy.obj.model.observation_space
         try:
             check_spaces(policy.obj, obs_space, act_space)
@@ -244,7 +232,7 @@ def check_policy_spaces(policy: Policy, scenario: Any) -> None:
                          + _obs_hint(getattr(policy.obj, "observation_space", None), obs_space, policy))
 
 
-def _obs_hint(theirs: Any, ours: Any, policy: Policy) -> str:
+def _obs_hint(theirs: Any, ours: Any, policy: PolicyEntry) -> str:
     """Explain a shape difference in the env's terms (preview samples are the usual cause)."""
     try:
         a, b = int(theirs.shape[0]), int(ours.shape[0])

@@ -26,10 +26,14 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
+from rich.table import Table
+
+import ahc_env
+import baselines
+from ahc_env.policy import KNOWLEDGE
 from eval.paper import PAPER_COMPENSATION_PCT, TABLE_LABELS
 from eval.scenarios import SCENARIOS, SEA_STATE_SCENARIOS
 
-KNOWLEDGE_ORDER = ("causal", "preview", "oracle")
 #: Scenarios of the composite score (every named scenario).
 COMPOSITE_SCENARIOS = tuple(SCENARIOS)
 DISTURBANCE_NOISE = ("disturbance", "noise-low", "noise-high")
@@ -40,8 +44,9 @@ ROBUSTNESS = ("payload-500", "payload-2000", "friction-low", "friction-high", "b
 RANKING_COLUMNS = ("rank", "policy", "knowledge", "preview_s", "control_dt", "composite_pct", "gap_to_oracle_pp",
                    "mean_pct", "sea_states_pct", "robustness_pct", "worst_scenario", "worst_pct", "scenarios",
                    "agent_sha256")
-#: Columns of the per-run leaderboard rows (JSON/CSV), in order.
-RUN_COLUMNS = ("policy", "knowledge", "preview_s", "control_dt", "scenario", "seed", "duration_s",
+#: Columns of the per-run leaderboard rows as printed (JSON/CSV; the table drops the last 5), in
+#: order (the database's columns are :data:`eval.db.RUN_COLUMNS`).
+RUN_TABLE_COLUMNS = ("policy", "knowledge", "preview_s", "control_dt", "scenario", "seed", "duration_s",
                "heave_compensation_pct", "rms_uncompensated_m", "rms_compensated_m", "rms_command",
                "saturation_fraction", "peak_payload_m", "overshoot_m", "settling_time_s", "agent_sha256",
                "package_version", "created_utc", "scenario_version", "scenario_overrides", "sim_wall_s", "id")
@@ -108,7 +113,7 @@ def ranking(rows: Sequence[dict[str, Any]], scenarios: Sequence[str] = COMPOSITE
     for r in out:
         if limit is not None and r["complete"]:
             r["gap_to_oracle_pp"] = limit - r["composite_pct"]
-    out.sort(key=lambda r: (KNOWLEDGE_ORDER.index(r["knowledge"]) if r["knowledge"] in KNOWLEDGE_ORDER else 9,
+    out.sort(key=lambda r: (KNOWLEDGE.index(r["knowledge"]) if r["knowledge"] in KNOWLEDGE else 9,
                             not r["complete"], -r["composite_pct"]))
     counters: dict[str, int] = {}
     for r in out:
@@ -122,8 +127,6 @@ def headline(rank_rows: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]]
              overrides: bool = False) -> str:
     """The best causal policy against the best preview one, the limit, and (given the run
     ``rows``) how the best causal agent fares against the paper's preview MPC scenario by scenario."""
-    import baselines
-
     best = {}
     for r in rank_rows:
         if r["complete"] and r["knowledge"] not in best:
@@ -257,8 +260,6 @@ def to_markdown(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> str:
 
 
 def rich_table(rows: Sequence[dict[str, Any]], columns: Sequence[str], title: str = "") -> Any:
-    from rich.table import Table
-
     left = {"sea_state", "controller", "policy", "scenario", "knowledge", "worst_scenario", "agent_sha256"}
     table = Table(title=title or None)
     for c in columns:
@@ -322,8 +323,6 @@ def suite_tables(rows: Sequence[dict[str, Any]], scenarios: Sequence[str] | None
 def markdown_report(suite: Any, figures: Sequence[str] = (), db_path: str | None = None,
                     total_wall_s: float | None = None) -> str:
     """The markdown report of a :class:`eval.suite.SuiteResult`."""
-    import ahc_env
-
     rows = suite.rows()
     first = suite.records[0].prepared if suite.records else None
     lines = ["# ahc-eval report", ""]

@@ -14,12 +14,15 @@ from typing import Any
 import numpy as np
 
 import baselines
+from ahc_env.metrics import SCORED_S, WARMUP_S
 from ahc_env.plant import WinchParams
 from ahc_env.sea.record import SampledSignal
 from baselines.base import LoopInputs, loop_inputs
-from eval.harness import RunResult, run, run_controller_on_inputs
 from eval.paper import PAPER_COMPENSATION_PCT, TABLE_LABELS
+from eval.policies import as_policy
+from eval.runners import Prepared, RunRecord, run_controller
 from eval.scenarios import EVAL_SIM_DT, SEA_STATE_SCENARIOS, get_scenario
+from eval.suite import run_one
 
 #: Controllers of the reproduction: the paper's four, the variants SPEC asks for, the limit.
 REPRODUCE_CONTROLLERS = ("pd", "lqi", "mpc", "smc", "mpc-causal", "mpc-tuned", "smc-eq37", "smc-fd", "oracle")
@@ -64,7 +67,7 @@ def history_inputs(arrays: dict[str, np.ndarray], sea: str, scored_s: float, dis
                    noise: bool = False, dt_s: float = EVAL_SIM_DT) -> LoopInputs:
     """Loop inputs at the plant step from the authors' record of ``sea``."""
     z = SampledSignal(arrays[f"z_winch_{sea}"], _uniform_step(arrays["t"], "t"))
-    run_s = 60.0 + scored_s
+    run_s = WARMUP_S + scored_s
     if run_s > z.end_s:
         raise ValueError(f"the histories cover {z.end_s:g} s; --duration {scored_s:g} needs {run_s:g} s")
     n = int(round(run_s / dt_s))
@@ -73,9 +76,9 @@ def history_inputs(arrays: dict[str, np.ndarray], sea: str, scored_s: float, dis
     return loop_inputs(z, WinchParams(), dt_s, run_s, disturbance=d, noise=m)
 
 
-def row(result: RunResult, sea: str) -> dict[str, Any]:
+def row(result: RunRecord, sea: str) -> dict[str, Any]:
     """A reproduction row with the paper's figure beside ours."""
-    label = TABLE_LABELS.get(result.policy, result.policy)
+    label = TABLE_LABELS.get(result.policy.name, result.policy.name)
     paper = PAPER_COMPENSATION_PCT.get(sea, {}).get(label)
     s = result.score
     return {
@@ -89,7 +92,7 @@ def row(result: RunResult, sea: str) -> dict[str, Any]:
     }
 
 
-def reproduce(histories: str | os.PathLike[str] | None = None, scored_s: float = 1000.0, seed: int = 0,
+def reproduce(histories: str | os.PathLike[str] | None = None, scored_s: float = SCORED_S, seed: int = 0,
               controllers: Iterable[str] = REPRODUCE_CONTROLLERS,
               progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
     """Rows of Tables 4-6 (ours next to the paper's), one per sea state and controller."""
@@ -105,10 +108,10 @@ def reproduce(histories: str | os.PathLike[str] | None = None, scored_s: float =
         for name in names:
             if progress:
                 progress(f"{sea} {name}")
-            controller = baselines.make(name)
+            policy = as_policy(baselines.make(name))
             if inputs is None:
-                result = run(controller, scenario, seed, scored_s)
+                result = run_one(policy, scenario, seed, scored_s)
             else:
-                result = run_controller_on_inputs(controller, inputs, scenario.window(scored_s), sea, None)
+                result = run_controller(policy, Prepared.records(inputs, scenario, scored_s), keep_plot=False)
             rows.append(row(result, sea))
     return rows

@@ -15,7 +15,8 @@ import numpy as np
 
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.episode import Episode, draw_episode
-from ahc_env.metrics import SCORE_WINDOW_S
+from ahc_env.metrics import SCORED_S, WARMUP_S, score_window
+from ahc_env.sea.spectra import sea_state_from
 
 #: Root entropy of evaluation seeds (training seeds never pass through it).
 EVAL_ENTROPY = 0xA4C_2026
@@ -46,15 +47,16 @@ class Scenario:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     version: int = 1
 
-    def config(self, scored_s: float = 1000.0, control_dt: float = 0.05, **agent_kwargs: Any) -> AHCConfig:
-        """The env configuration of a run scoring ``scored_s`` seconds after the 60 s start-up."""
+    def config(self, scored_s: float = SCORED_S, control_dt: float = 0.05, **agent_kwargs: Any) -> AHCConfig:
+        """The env configuration of a run scoring ``scored_s`` seconds after the
+        :data:`~ahc_env.metrics.WARMUP_S` start-up."""
         kwargs = {**self.env_kwargs, **agent_kwargs}
         return AHCConfig.from_kwargs(
-            episode_s=SCORE_WINDOW_S[0] + scored_s, control_dt=control_dt, sim_dt=EVAL_SIM_DT,
-            record_s=max(EVAL_RECORD_S, SCORE_WINDOW_S[0] + scored_s + 100.0), rope_travel_m=1e3, **kwargs,
+            episode_s=WARMUP_S + scored_s, control_dt=control_dt, sim_dt=EVAL_SIM_DT,
+            record_s=max(EVAL_RECORD_S, WARMUP_S + scored_s + 100.0), rope_travel_m=1e3, **kwargs,
         )
 
-    def episode(self, seed: int = 0, scored_s: float = 1000.0, config: AHCConfig | None = None) -> Episode:
+    def episode(self, seed: int = 0, scored_s: float = SCORED_S, config: AHCConfig | None = None) -> Episode:
         """The scenario's exogenous signals for evaluation seed ``seed``.
 
         The sea, disturbance and noise depend on the seed and the condition only, not on the
@@ -62,8 +64,9 @@ class Scenario:
         """
         return draw_episode(config or self.config(scored_s), eval_seed(seed))
 
-    def window(self, scored_s: float = 1000.0) -> tuple[float, float]:
-        return (SCORE_WINDOW_S[0], SCORE_WINDOW_S[0] + scored_s)
+    def window(self, scored_s: float = SCORED_S) -> tuple[float, float]:
+        """The scored window, :func:`ahc_env.metrics.score_window`, s."""
+        return score_window(scored_s)
 
 
 def eval_seed(seed: int) -> np.random.SeedSequence:
@@ -124,8 +127,6 @@ def get_scenario(name: str, **overrides: Any) -> Scenario:
         raise ValueError(f"unknown scenario overrides {unknown}; allowed: hs, tp, heading, payload_mass")
     kwargs = dict(base.env_kwargs)
     if "hs" in given or "tp" in given:
-        from ahc_env.sea.spectra import sea_state_from
-
         sea = sea_state_from(kwargs.get("sea_state", "moderate"))
         kwargs["sea_state"] = {"Hs": given.get("hs", sea.hs_m), "Tp": given.get("tp", sea.tp_s)}
     if "heading" in given:

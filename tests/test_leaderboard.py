@@ -17,10 +17,13 @@ import pytest
 import baselines
 from eval import report
 from eval.db import RUN_COLUMNS, DatabaseError, open_db
+from baselines.base import episode_loop_inputs
 from eval.harness import run as harness_run
+from eval.metrics import offset_metrics
 from eval.policies import check_policy_spaces, resolve_policy
+from eval.runners import run_learned
 from eval.scenarios import get_scenario
-from eval.suite import offset_metrics, prepare, run_learned, run_one, run_suite
+from eval.suite import prepare, run_one, run_suite
 
 ROOT = Path(__file__).resolve().parents[1]
 METRICS = ("rms_uncompensated_m", "rms_compensated_m", "heave_compensation_pct", "rms_command",
@@ -84,7 +87,7 @@ def user_policies(policy_dir, monkeypatch):
 
 @pytest.fixture(scope="session")
 def tiny_agent(tmp_path_factory) -> Path:
-    """A PPO trained for 64 steps, saved with a card as train/agent.py describes."""
+    """A PPO trained for 64 steps, saved with a card as ahc_env/agent_card.py describes."""
     from stable_baselines3 import PPO
 
     from ahc_env.envs.sb3 import make_sb3_vec_env
@@ -368,12 +371,31 @@ def test_space_mismatch_says_what_differs(user_policies, tiny_agent, tmp_path):
 # --------------------------------------------------------------------------- reproducibility
 
 
-def test_suite_signals_and_scores_match_the_harness():
-    for name in ("disturbance", "noise-high"):
-        sc = get_scenario(name)
-        mine = run_one("pd", sc, 1, 60.0)
-        theirs = harness_run(baselines.make("pd"), sc, 1, 60.0)
-        assert {k: mine.metrics[k] for k in theirs.score.as_dict()} == theirs.score.as_dict()
+def _numpy_heave_compensation(t, z_winch, rope, setpoint, window):
+    """Heave compensation (%) straight from SPEC section 3, in numpy: not :mod:`ahc_env.metrics`."""
+    keep = (t >= window[0] - 1e-9) & (t < window[1] - 1e-9)
+    z = z_winch[keep]
+    e = z + rope[keep] - setpoint[keep]
+    return 100.0 * (1.0 - np.sqrt(np.mean(e ** 2)) / np.sqrt(np.mean(z ** 2))), np.sqrt(np.mean(z ** 2))
+
+
+@pytest.mark.parametrize("name", ["disturbance", "noise-high", "offset-90"])
+def test_a_leaderboard_row_matches_an_independent_computation(name, tmp_path):
+    """The stored row of the suite against the controller run on loop inputs built another way
+    (:func:`baselines.base.episode_loop_inputs`, not the suite's reference cache) and scored in numpy."""
+    sc = get_scenario(name)
+    with open_db(tmp_path / "r.db") as db:
+        run_suite(["pd"], [name], 1, 60.0, db=db, keep_plot=False)
+        (row,) = db.rows()
+    config = sc.config(60.0)
+    inputs = episode_loop_inputs(sc.episode(1, 60.0, config), config.sim_dt, config.episode_s)
+    h = baselines.make("pd").run(inputs)
+    hc, rms_z = _numpy_heave_compensation(h.t_s, h.z_winch, h.rope, inputs.setpoint, (60.0, 120.0))
+    assert row["heave_compensation_pct"] == pytest.approx(hc, rel=1e-12, abs=1e-10)
+    assert row["rms_uncompensated_m"] == pytest.approx(rms_z, rel=1e-12)
+    assert 50.0 < hc < 100.0 if name != "noise-high" else hc < 50.0  # PD amplifies the high noise
+    # The harness convenience is the same path: the same numbers to the last digit.
+    assert harness_run(baselines.make("pd"), sc, 1, 60.0).score.heave_compensation_pct == row["heave_compensation_pct"]
 
 
 def test_same_policy_scenario_seed_give_the_same_metrics(tiny_agent, user_policies):

@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from train.agent import ALGOS
+from ahc_env.agent_card import ALGOS
 
 
 def build_parser() -> argparse.ArgumentParser:

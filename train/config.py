@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from train.agent import _algo_class
+from ahc_env.agent_card import algo_class
 
 #: Where the shipped hyperparameter files live.
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
@@ -92,7 +92,7 @@ def _schedule(value: Any, key: str, source: str):
 
 def parse_entry(algo: str, entry: dict[str, Any], source: str) -> TrainConfig:
     """Validate and parse one env's hyperparameters for ``algo``."""
-    cls = _algo_class(algo)  # ValueError for an unknown algorithm
+    cls = algo_class(algo)  # ValueError for an unknown algorithm
     if not isinstance(entry, dict):
         raise ValueError(f"{source}: the {ENV_ID} entry must be a mapping, got {type(entry).__name__}")
     params = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", *RESERVED}
@@ -177,7 +177,7 @@ def check_env_kwargs(env_kwargs: dict[str, Any], source: str = "env_kwargs") -> 
 def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = ENV_ID) -> TrainConfig:
     """The ``env_id`` entry of ``path`` (default: the shipped ``hyperparams/ALGO.yml``)."""
     algo = str(algo).lower()
-    _algo_class(algo)
+    algo_class(algo)
     if path is None:
         path = HYPERPARAMS_DIR / f"{algo}.yml"
         if not path.exists():

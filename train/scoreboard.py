@@ -11,16 +11,19 @@ import argparse
 import json
 import time
 
+import torch
+
+import baselines
+from ahc_env.agent_card import load_agent
+from ahc_env.metrics import SCORED_S
+from eval.harness import run
+from eval.scenarios import get_scenario
+
 DEFAULT_SCENARIOS = ("slight", "moderate", "rough", "disturbance", "noise-low", "noise-high", "payload-500",
                      "payload-2000", "friction-low", "friction-high")
 
 
 def score_all(agents, baselines_, scenarios, scored_s: float, seed: int) -> dict[str, dict[str, float]]:
-    import baselines
-    from eval.harness import run
-    from eval.scenarios import get_scenario
-    from train.agent import load_agent
-
     table: dict[str, dict[str, float]] = {}
     for name in baselines_:
         ctrl = baselines.make(name)
@@ -35,14 +38,12 @@ def score_all(agents, baselines_, scenarios, scored_s: float, seed: int) -> dict
 
 
 def main(argv=None) -> int:
-    import torch
-
     torch.set_num_threads(1)
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--agents", nargs="*", default=["ppo", "sac"])
     p.add_argument("--baselines", nargs="*", default=["pd", "mpc", "mpc-tuned"])
     p.add_argument("--scenarios", nargs="*", default=list(DEFAULT_SCENARIOS))
-    p.add_argument("--scored-s", type=float, default=1000.0)
+    p.add_argument("--scored-s", type=float, default=SCORED_S)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)

@@ -14,32 +14,32 @@ import json
 import shutil
 from pathlib import Path
 
-from train.agent import AGENTS_DIR, _algo_class, file_sha256
+from ahc_env.agent_card import agents_dir, algo_class, file_sha256, write_card
+from train.train import plot_curve
 
 
-def ship(src: str | Path, name: str, curve: str | Path | None = None, dest: Path = AGENTS_DIR) -> Path:
-    import torch
+def ship(src: str | Path, name: str, curve: str | Path | None = None, dest: Path | None = None) -> Path:
+    import torch  # lazy: torch is slow to import and only shipping needs it here
 
     torch.set_num_threads(1)
     src = Path(src)
     card = json.loads(src.with_suffix(".json").read_text())
-    model = _algo_class(card["algo"]).load(src, device="cpu")
+    model = algo_class(card["algo"]).load(src, device="cpu")
     for module in (model.policy, getattr(model.policy, "actor", None), getattr(model.policy, "critic", None)):
         opt = getattr(module, "optimizer", None) if module is not None else None
         if opt is not None:
             opt.state.clear()
     if getattr(model, "ent_coef_optimizer", None) is not None:
         model.ent_coef_optimizer.state.clear()
+    dest = agents_dir() if dest is None else Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     out = dest / f"{name}.zip"
     model.save(out)
     card["name"] = name
     card["training"]["sha256"] = file_sha256(out)
     card["training"]["shipped_from"] = src.name
-    out.with_suffix(".json").write_text(json.dumps(card, indent=2) + "\n")
+    write_card(out, card)
     if curve is not None:
-        from train.train import plot_curve
-
         shutil.copyfile(curve, dest / f"{name}_curve.csv")
         plot_curve(dest / f"{name}_curve.csv", dest / f"{name}_curve.png", f"{name}: validation heave compensation")
     return out

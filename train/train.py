@@ -4,14 +4,18 @@ Collection uses the native batched AHC-v0 (:func:`ahc_env.envs.sb3.make_sb3_vec_
 optionally wrapped in the reward shaping of :mod:`train.wrappers` and SB3's ``VecNormalize``.
 A :class:`ValidationCallback` scores the deterministic policy on fixed *validation* seeds of the
 slight, moderate and rough seas (the env's own ``reset(seed=...)`` seeding, so disjoint from the
-leaderboard's evaluation seeds, which go through :data:`eval.scenarios.EVAL_ENTROPY`), writes
-the learning curve as CSV and keeps the best model. Agents are saved in the format of
-:mod:`train.agent` (SB3 zip + JSON card holding the observation statistics).
+leaderboard's evaluation seeds, which go through :data:`eval.scenarios.EVAL_ENTROPY`) through the
+leaderboard's own runner and metric (:func:`eval.runners.drive`, :func:`eval.metrics.run_metrics`),
+writes the learning curve as CSV and keeps the best model. Agents are saved in the format of
+:mod:`ahc_env.agent_card` (SB3 zip + JSON card holding the observation statistics).
+
+Training sits below evaluation: it imports :mod:`eval` (to score), never the other way round.
 """
 
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import os
 import platform
@@ -22,9 +26,25 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import stable_baselines3
+import torch
+from gymnasium.utils import seeding
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.utils import FloatSchedule, set_random_seed
+from stable_baselines3.common.vec_env import VecNormalize
 
-from train.agent import ALGOS, _algo_class, file_sha256, space_mismatches
-from train.config import ENV_ID, TrainConfig, load_hyperparams
+from ahc_env.agent_card import (ALGOS, NormalizedModel, ObsNormalizer, algo_class, file_sha256, space_mismatches,
+                                write_card as write_card_file)
+from ahc_env.envs.ahc_env import episode_seed
+from ahc_env.envs.config import AHCConfig
+from ahc_env.envs.episode import draw_episode
+from ahc_env.envs.sb3 import make_sb3_vec_env
+from ahc_env.metrics import WARMUP_S, score_window
+from eval.metrics import run_metrics
+from eval.policies import as_policy
+from eval.runners import drive
+from train.config import ENV_ID, TrainConfig, load_hyperparams, parse_entry
+from train.wrappers import VEC_EQUIVALENTS
 
 #: Env arguments that define the agent's interface to the plant: the leaderboard must build
 #: the agent's env with them (every other argument is the scenario's).
@@ -34,14 +54,10 @@ VALIDATION_SEAS = {"slight": {"sea_state": "slight"}, "moderate": {"sea_state": 
                    "rough": {"sea_state": "rough"}}
 #: Validation seeds are ``VALIDATION_SEED + i`` through the env's own reset seeding.
 VALIDATION_SEED = 1_000_000
-#: Start-up time excluded from the validation score, as the leaderboard excludes its first 60 s.
-VALIDATION_WARMUP_S = 60.0
 
 
 def interface_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
     """The agent's interface arguments (defaults filled in) out of its training env arguments."""
-    from ahc_env.envs.config import AHCConfig
-
     c = AHCConfig.from_kwargs(**{k: v for k, v in env_kwargs.items() if k in INTERFACE_KEYS})
     return {"control_dt": c.control_dt, "command_scale": c.command_scale,
             "preview_steps": c.preview_steps, "preview_dt": c.preview_dt}
@@ -49,11 +65,6 @@ def interface_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
 
 def make_train_env(cfg: TrainConfig, n_envs: int, seed: int):
     """The SB3 VecEnv ``cfg`` describes: native batched AHC-v0, reward wrapper, VecNormalize."""
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    from ahc_env.envs.sb3 import make_sb3_vec_env
-    from train.wrappers import VEC_EQUIVALENTS
-
     env = make_sb3_vec_env(n_envs, seed=seed, **cfg.env_kwargs)
     if cfg.env_wrapper:
         env = VEC_EQUIVALENTS[cfg.env_wrapper](env)
@@ -63,71 +74,58 @@ def make_train_env(cfg: TrainConfig, n_envs: int, seed: int):
     return env
 
 
-def obs_stats(env) -> dict[str, Any] | None:
-    """The observation statistics of a ``VecNormalize`` (None without one), as JSON."""
-    from stable_baselines3.common.vec_env import VecNormalize
-
+def find_vecnormalize(env: Any) -> VecNormalize | None:
+    """The ``VecNormalize`` in a stack of VecEnv wrappers (None without one)."""
     while env is not None and not isinstance(env, VecNormalize):
         env = getattr(env, "venv", None)
+    return env
+
+
+def obs_stats(env: Any) -> dict[str, Any] | None:
+    """The observation statistics of a ``VecNormalize`` (None without one), as JSON."""
+    env = find_vecnormalize(env)
     if env is None or not env.norm_obs:
         return None
     return {"mean": env.obs_rms.mean.tolist(), "var": env.obs_rms.var.tolist(),
             "count": float(env.obs_rms.count), "clip": float(env.clip_obs), "epsilon": float(env.epsilon)}
 
 
-def find_vecnormalize(env):
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    while env is not None and not isinstance(env, VecNormalize):
-        env = getattr(env, "venv", None)
-    return env
+def validation_seed(i: int) -> np.random.SeedSequence:
+    """The episode seed of validation episode ``i``: what ``reset(seed=VALIDATION_SEED + i)`` draws
+    (the env's own seeding, as sub-env ``i`` of a vector env reset with ``VALIDATION_SEED``)."""
+    return episode_seed(seeding.np_random(VALIDATION_SEED + int(i))[0])
 
 
-def normalizer(stats: dict[str, Any] | None):
-    """A function applying ``stats`` to raw observations (identity for None)."""
-    if not stats:
-        return lambda obs: np.asarray(obs, dtype=np.float32)
-    mean = np.asarray(stats["mean"])
-    var = np.asarray(stats["var"])
-    scale = np.where(var > 1e-10, np.sqrt(var + stats.get("epsilon", 1e-8)), 1.0)  # as train.agent.load_agent
-    clip = stats.get("clip", np.inf)
-    return lambda obs: np.clip((np.asarray(obs) - mean) / scale, -clip, clip).astype(np.float32)
-
-
-def validate(model, stats: dict[str, Any] | None, interface: dict[str, Any], seeds: int = 2,
+def validate(model: Any, stats: dict[str, Any] | None, interface: dict[str, Any], seeds: int = 2,
              scored_s: float = 100.0, seas: dict[str, dict[str, Any]] = VALIDATION_SEAS,
              extra_env_kwargs: dict[str, Any] | None = None) -> dict[str, float]:
     """Heave compensation (%) of the deterministic policy per validation sea.
 
-    ``seeds`` episodes per sea, each ``VALIDATION_WARMUP_S + scored_s`` long, seeded
-    ``VALIDATION_SEED + i`` through the env's own reset (never the evaluation seed space). The
-    score is ``100 (1 - rms payload / rms z_winch)`` over the steps after the warm-up.
+    ``seeds`` episodes per sea (:func:`validation_seed`, never the evaluation seed space), each
+    :data:`~ahc_env.metrics.WARMUP_S` + ``scored_s`` long, stepped through the leaderboard's runner
+    (:func:`eval.runners.drive`, observations normalised by the card's
+    :class:`~ahc_env.agent_card.ObsNormalizer`) and scored by its metric
+    (:func:`eval.metrics.run_metrics` over :func:`~ahc_env.metrics.score_window`); the mean over
+    the seeds.
     """
-    from ahc_env.envs.vector import AHCVectorEnv
-
-    norm = normalizer(stats)
+    knowledge = "preview" if int(interface.get("preview_steps", 0)) > 0 else "causal"
+    policy = as_policy(NormalizedModel(model, ObsNormalizer.from_stats(stats), "validation", interface, knowledge))
+    window = score_window(scored_s)
     out = {}
     for name, condition in seas.items():
-        venv = AHCVectorEnv(num_envs=seeds, episode_s=VALIDATION_WARMUP_S + scored_s, rope_travel_m=1e3,
-                            **{**(extra_env_kwargs or {}), **condition, **interface})
-        obs, _ = venv.reset(seed=VALIDATION_SEED)
-        n = venv.config.n_steps
-        warm = int(round(VALIDATION_WARMUP_S / venv.config.control_dt))
-        z = np.zeros((n, seeds))
-        p = np.zeros((n, seeds))
-        for k in range(n):
-            action, _ = model.predict(norm(obs), deterministic=True)
-            obs, _, _, _, info = venv.step(action)
-            z[k], p[k] = info["z_winch"], info["payload"]
-        rms_z = np.sqrt(np.mean(z[warm:] ** 2))
-        rms_p = np.sqrt(np.mean(p[warm:] ** 2))
-        out[name] = float(100.0 * (1.0 - rms_p / rms_z))
-        venv.close()
+        config = AHCConfig.from_kwargs(episode_s=WARMUP_S + scored_s, rope_travel_m=1e3,
+                                       **{**(extra_env_kwargs or {}), **condition, **interface})
+        episodes = [draw_episode(config, validation_seed(i)) for i in range(seeds)]
+        histories, _ = drive(policy, config, episodes)
+        pct = [run_metrics(h, ep.setpoint, window, ep.winch.swash_limit, keep_plot=False)[0]["heave_compensation_pct"]
+               for h, ep in zip(histories, episodes)]
+        out[name] = float(np.mean(pct))
     return out
 
 
 def write_card(zip_path: Path, algo: str, name: str, stats: dict[str, Any] | None, train_env_kwargs: dict[str, Any],
                training: dict[str, Any]) -> dict[str, Any]:
+    """Write the card of ``zip_path`` (:mod:`ahc_env.agent_card`'s format) and return it."""
     interface = interface_kwargs(train_env_kwargs)
     card = {
         "name": name, "algo": algo, "env_id": ENV_ID, "env_kwargs": interface,
@@ -136,20 +134,8 @@ def write_card(zip_path: Path, algo: str, name: str, stats: dict[str, Any] | Non
         "obs_normalization": stats,
         "training": {**training, "env_kwargs": train_env_kwargs, "sha256": file_sha256(zip_path)},
     }
-    zip_path.with_suffix(".json").write_text(json.dumps(card, indent=2, default=_json_default) + "\n")
+    write_card_file(zip_path, card)
     return card
-
-
-def _json_default(o):
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, (np.floating,)):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, tuple):
-        return list(o)
-    return repr(o)
 
 
 def save_agent(model, env, path: str | os.PathLike[str], algo: str, train_env_kwargs: dict[str, Any],
@@ -162,65 +148,64 @@ def save_agent(model, env, path: str | os.PathLike[str], algo: str, train_env_kw
     return path
 
 
-def _make_callback(interface, cfg, out: Path, name: str, eval_freq: int, eval_seeds: int, eval_scored_s: float,
-                   training: dict[str, Any], t_start: float, verbose: int):
-    from stable_baselines3.common.callbacks import BaseCallback
+class ValidationCallback(BaseCallback):
+    """Every ``eval_freq`` env steps: validate, append to the CSV curve, keep the best model."""
 
-    class ValidationCallback(BaseCallback):
-        """Every ``eval_freq`` env steps: validate, append to the CSV curve, keep the best model."""
+    def __init__(self, interface: dict[str, Any], cfg: TrainConfig, out: Path, name: str, eval_freq: int,
+                 eval_seeds: int, eval_scored_s: float, training: dict[str, Any], t_start: float,
+                 verbose: int) -> None:
+        super().__init__(verbose)
+        self.interface, self.cfg, self.out, self.name = interface, cfg, out, name
+        self.eval_freq, self.eval_seeds, self.eval_scored_s = eval_freq, eval_seeds, eval_scored_s
+        self.training_info, self.t_start = training, t_start
+        self.curve = out / f"{name}_curve.csv"
+        self.best = -np.inf
+        self.last = 0
+        self.rows: list[dict[str, float]] = []
 
-        def __init__(self) -> None:
-            super().__init__(verbose)
-            self.curve = out / f"{name}_curve.csv"
-            self.best = -np.inf
-            self.last = 0
-            self.rows: list[dict[str, float]] = []
+    def _on_training_start(self) -> None:
+        self.last = self.num_timesteps
+        if not self.curve.exists() or self.num_timesteps == 0:
+            with open(self.curve, "w", newline="") as fh:
+                csv.writer(fh).writerow(["timesteps", "wall_s", *VALIDATION_SEAS, "mean"])
+        else:  # resumed: keep the earlier rows and their best
+            with open(self.curve) as fh:
+                rows = list(csv.DictReader(fh))
+            if rows:
+                self.best = max(float(r["mean"]) for r in rows)
 
-        def _on_training_start(self) -> None:
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self.last >= self.eval_freq:
             self.last = self.num_timesteps
-            if not self.curve.exists() or self.num_timesteps == 0:
-                with open(self.curve, "w", newline="") as fh:
-                    csv.writer(fh).writerow(["timesteps", "wall_s", *VALIDATION_SEAS, "mean"])
-            else:  # resumed: keep the earlier rows and their best
-                with open(self.curve) as fh:
-                    rows = list(csv.DictReader(fh))
-                if rows:
-                    self.best = max(float(r["mean"]) for r in rows)
+            self.evaluate()
+        return True
 
-        def _on_step(self) -> bool:
-            if self.num_timesteps - self.last >= eval_freq:
-                self.last = self.num_timesteps
-                self.evaluate()
-            return True
+    def _on_training_end(self) -> None:
+        if self.num_timesteps > self.last or not self.rows:
+            self.evaluate()
 
-        def _on_training_end(self) -> None:
-            if self.num_timesteps > self.last or not self.rows:
-                self.evaluate()
-
-        def evaluate(self) -> None:
-            stats = obs_stats(self.training_env)
-            scores = validate(self.model, stats, interface, eval_seeds, eval_scored_s,
-                              extra_env_kwargs={k: v for k, v in cfg.env_kwargs.items()
-                                                if k not in ("randomize", "sea_state", "episode_s", "setpoint_step")})
-            mean = float(np.mean(list(scores.values())))
-            wall = time.perf_counter() - t_start + training.get("wall_s_before", 0.0)
-            row = {"timesteps": self.num_timesteps, "wall_s": round(wall, 1), **scores, "mean": mean}
-            self.rows.append(row)
-            with open(self.curve, "a", newline="") as fh:
-                csv.writer(fh).writerow([row["timesteps"], row["wall_s"], *(f"{scores[k]:.4f}" for k in VALIDATION_SEAS),
-                                         f"{mean:.4f}"])
-            for k, v in scores.items():
-                self.logger.record(f"validation/{k}_pct", v)
-            self.logger.record("validation/mean_pct", mean)
-            if verbose:
-                print(f"[validation] {self.num_timesteps} steps, {wall:.0f} s: "
-                      + ", ".join(f"{k} {v:.2f}%" for k, v in scores.items()), flush=True)
-            if mean > self.best:
-                self.best = mean
-                save_agent(self.model, self.training_env, out / f"{name}_best.zip", cfg.algo, cfg.env_kwargs,
-                           {**training, "timesteps": self.num_timesteps, "wall_s": wall, "validation": scores})
-
-    return ValidationCallback()
+    def evaluate(self) -> None:
+        stats = obs_stats(self.training_env)
+        scores = validate(self.model, stats, self.interface, self.eval_seeds, self.eval_scored_s,
+                          extra_env_kwargs={k: v for k, v in self.cfg.env_kwargs.items()
+                                            if k not in ("randomize", "sea_state", "episode_s", "setpoint_step")})
+        mean = float(np.mean(list(scores.values())))
+        wall = time.perf_counter() - self.t_start + self.training_info.get("wall_s_before", 0.0)
+        row = {"timesteps": self.num_timesteps, "wall_s": round(wall, 1), **scores, "mean": mean}
+        self.rows.append(row)
+        with open(self.curve, "a", newline="") as fh:
+            csv.writer(fh).writerow([row["timesteps"], row["wall_s"], *(f"{scores[k]:.4f}" for k in VALIDATION_SEAS),
+                                     f"{mean:.4f}"])
+        for k, v in scores.items():
+            self.logger.record(f"validation/{k}_pct", v)
+        self.logger.record("validation/mean_pct", mean)
+        if self.verbose:
+            print(f"[validation] {self.num_timesteps} steps, {wall:.0f} s: "
+                  + ", ".join(f"{k} {v:.2f}%" for k, v in scores.items()), flush=True)
+        if mean > self.best:
+            self.best = mean
+            save_agent(self.model, self.training_env, self.out / f"{self.name}_best.zip", self.cfg.algo,
+                       self.cfg.env_kwargs, {**self.training_info, "timesteps": self.num_timesteps, "wall_s": wall, "validation": scores})
 
 
 def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: int | None = None, seed: int = 0,
@@ -232,21 +217,14 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
 
     ``overrides`` replace hyperparameters of the config entry (same keys as the YAML).
     """
-    import torch
-    from stable_baselines3.common.utils import set_random_seed
-
     algo = str(algo).lower()
     if algo not in ALGOS:
         raise ValueError(f"unknown algorithm {algo!r}; valid: {', '.join(ALGOS)}")
     if tensorboard:
-        import importlib.util
-
         if importlib.util.find_spec("tensorboard") is None:
             raise ValueError("--tensorboard needs the tensorboard package (pip install tensorboard)")
     cfg = load_hyperparams(algo, config)
     if overrides:
-        from train.config import parse_entry
-
         cfg = parse_entry(algo, {**cfg.raw, **overrides}, cfg.source + " + overrides")
     torch.set_num_threads(1)
     set_random_seed(seed)
@@ -256,10 +234,10 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     env = make_train_env(cfg, n_envs, seed)
-    cls = _algo_class(algo)
+    cls = algo_class(algo)
     training: dict[str, Any] = {
         "command": command or f"ahc-train --algo {algo}", "seed": seed, "n_envs": n_envs, "config": cfg.source,
-        "hyperparams": cfg.raw, "sb3": __import__("stable_baselines3").__version__, "torch": torch.__version__,
+        "hyperparams": cfg.raw, "sb3": stable_baselines3.__version__, "torch": torch.__version__,
         "python": platform.python_version(), "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, 1 torch thread",
     }
     if resume is not None:
@@ -287,7 +265,7 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
     interface = interface_kwargs(cfg.env_kwargs)
     eval_freq = int(eval_freq or max(total // 20, 1000))
     t0 = time.perf_counter()
-    callback = _make_callback(interface, cfg, out, name, eval_freq, eval_seeds, eval_scored_s, training, t0, verbose)
+    callback = ValidationCallback(interface, cfg, out, name, eval_freq, eval_seeds, eval_scored_s, training, t0, verbose)
     model.learn(remaining, callback=callback, progress_bar=progress_bar, reset_num_timesteps=reset, tb_log_name=name)
     wall = time.perf_counter() - t0 + training.pop("wall_s_before", 0.0)
     training.update({"timesteps": int(model.num_timesteps), "wall_s": round(wall, 1),
@@ -308,10 +286,6 @@ RESUMABLE = ("learning_rate", "batch_size", "tau", "gamma", "gradient_steps", "n
 
 
 def _apply_resume_hyperparams(model, cfg: TrainConfig) -> None:
-    import torch
-
-    from stable_baselines3.common.utils import FloatSchedule
-
     for key in RESUMABLE:
         if key not in cfg.algo_kwargs or not hasattr(model, key):
             continue
@@ -353,6 +327,8 @@ def check_model_spaces(model, observation_space, action_space, label: str) -> No
 
 def plot_curve(csv_path: str | os.PathLike[str], png_path: str | os.PathLike[str], title: str = "") -> Path:
     """Training curve PNG (validation heave compensation vs env steps) from the CSV."""
+    # Lazy: only the curve plot needs matplotlib (about a second to import), and the backend must
+    # be chosen before pyplot is imported.
     import matplotlib
 
     matplotlib.use("Agg")

@@ -1,0 +1,272 @@
+"""Trained agents as policies anyone can run: an SB3 zip plus a JSON card.
+
+Neutral ground between training and evaluation: ``train`` writes agents in this format and
+``eval`` loads them, and neither imports the other for it.
+
+An agent is ``NAME.zip`` (the SB3 model) beside ``NAME.json``, its card::
+
+    {"algo": "sac", "env_id": "AHC-v0",
+     "env_kwargs": {"control_dt": 0.05, "preview_steps": 0, ...},   # what it was trained with
+     "knowledge": "causal", "preview_s": 0.0,
+     "obs_normalization": {"mean": [...], "var": [...], "clip": 10.0, "epsilon": 1e-8} | null,
+     "training": {"command": "...", "timesteps": N, "wall_s": S, "seed": S, ...}}
+
+The observation statistics of SB3's ``VecNormalize`` live in the card, so evaluation (and
+training's own validation) applies exactly the normalisation the agent was trained with, through
+the one :class:`ObsNormalizer`, with no pickle involved.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ahc_env.policy import check_knowledge
+
+#: Algorithms an agent card may name (stable-baselines3 class names, lower case).
+ALGOS = ("ppo", "sac", "td3", "a2c", "ddpg")
+#: Below this variance a component counts as constant in training (see :class:`ObsNormalizer`).
+VAR_FLOOR = 1e-10
+
+
+def agents_dir() -> Path:
+    """Where the shipped agents live: ``train/agents/`` of the installed ``train`` package.
+
+    Found through ``importlib.util.find_spec`` so that no training code is imported (the
+    ``train`` package's ``__init__`` is not executed, and SB3/torch stay unloaded); works for
+    source checkouts, editable installs and wheels alike, since the zips are package data.
+    """
+    spec = importlib.util.find_spec("train")
+    if spec is None or not spec.submodule_search_locations:
+        return Path(__file__).resolve().parents[1] / "train" / "agents"
+    return Path(next(iter(spec.submodule_search_locations))) / "agents"
+
+
+def shipped_agents() -> dict[str, Path]:
+    """Name -> zip path of every agent shipped with the package (a zip with its card)."""
+    folder = agents_dir()
+    if not folder.is_dir():
+        return {}
+    return {p.stem: p for p in sorted(folder.glob("*.zip")) if p.with_suffix(".json").exists()}
+
+
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """Hex SHA-256 of a file (the leaderboard stores it to tell agent versions apart)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def algo_class(algo: str) -> Any:
+    """The stable-baselines3 class of ``algo`` (one of :data:`ALGOS`); ``ValueError`` otherwise."""
+    key = str(algo).lower()
+    if key not in ALGOS:
+        raise ValueError(f"unknown algorithm {algo!r}; valid: {', '.join(ALGOS)}")
+    # Lazy: importing SB3 (and torch) takes seconds, and `ahc-eval list` or a baseline-only
+    # suite must not pay for it.
+    import stable_baselines3 as sb3
+
+    return getattr(sb3, key.upper())
+
+
+@dataclass(frozen=True)
+class ObsNormalizer:
+    """SB3 ``VecNormalize`` observation statistics applied to raw observations.
+
+    ``clip((obs - mean) / scale, -clip, clip)`` as float32, ``scale = sqrt(var + epsilon)``.
+    A component constant in training (``var <= VAR_FLOOR``: the setpoint, when no offset was
+    trained) was always 0 after normalisation; unit scale keeps it finite instead of a clipped
+    ``+-clip`` when it moves.
+    """
+
+    mean: np.ndarray
+    scale: np.ndarray
+    clip: float = np.inf
+
+    @classmethod
+    def from_stats(cls, stats: dict[str, Any] | None) -> ObsNormalizer | None:
+        """The normaliser of a card's ``obs_normalization`` (``None`` for none)."""
+        if not stats:
+            return None
+        try:
+            mean = np.asarray(stats["mean"], dtype=np.float64)
+            var = np.asarray(stats["var"], dtype=np.float64)
+        except KeyError as exc:
+            raise ValueError(f"obs_normalization lacks {exc.args[0]!r}; it needs 'mean' and 'var'") from None
+        if mean.shape != var.shape or mean.ndim != 1:
+            raise ValueError(f"obs_normalization mean and var must be vectors of one length, got "
+                             f"{mean.shape} and {var.shape}")
+        scale = np.where(var > VAR_FLOOR, np.sqrt(var + float(stats.get("epsilon", 1e-8))), 1.0)
+        return cls(mean, scale, float(stats.get("clip", np.inf)))
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        return np.clip((observation - self.mean) / self.scale, -self.clip, self.clip).astype(np.float32)
+
+
+class NormalizedModel:
+    """An SB3 model behind its observation normaliser: ``predict`` takes raw env observations
+    (one or a batch), as the leaderboard's runner gives them."""
+
+    supports_batch = True
+
+    def __init__(self, model: Any, normalizer: ObsNormalizer | None, name: str = "model",
+                 env_kwargs: dict[str, Any] | None = None, knowledge: str = "causal") -> None:
+        self.model, self.normalizer, self.name = model, normalizer, name
+        self.env_kwargs = dict(env_kwargs or {})
+        self.knowledge = check_knowledge(knowledge, f"model {name!r}")
+
+    def normalize(self, observation: np.ndarray) -> np.ndarray:
+        """The observation as the network saw it in training."""
+        return observation if self.normalizer is None else self.normalizer(observation)
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        return self.model.predict(self.normalize(np.asarray(observation, dtype=np.float32)), state=state,
+                                  episode_start=episode_start, deterministic=deterministic)
+
+
+@dataclass
+class Agent:
+    """A loaded SB3 model with its card; ``predict`` has SB3's signature.
+
+    Attributes
+    ----------
+    name, algo : str
+    knowledge : str
+        ``causal`` or ``preview``.
+    env_kwargs : dict
+        ``AHC-v0`` arguments the agent was trained with (its control period, preview,
+        command scale); the leaderboard builds its env from them plus the scenario's condition.
+    path : Path
+        The zip file; ``sha256`` its hash.
+    normalizer : ObsNormalizer or None
+        The card's observation statistics.
+    """
+
+    name: str
+    algo: str
+    model: Any = field(repr=False)
+    knowledge: str
+    env_kwargs: dict[str, Any]
+    path: Path
+    sha256: str
+    card: dict[str, Any] = field(repr=False, default_factory=dict)
+    normalizer: ObsNormalizer | None = field(repr=False, default=None)
+
+    @property
+    def control_dt(self) -> float:
+        return float(self.env_kwargs.get("control_dt", 0.05))
+
+    @property
+    def preview_s(self) -> float:
+        return float(self.env_kwargs.get("preview_steps", 0)) * float(self.env_kwargs.get("preview_dt", 0.5))
+
+    def normalize(self, observation: np.ndarray) -> np.ndarray:
+        """The observation as the network saw it in training."""
+        return observation if self.normalizer is None else self.normalizer(observation)
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        return self.model.predict(self.normalize(np.asarray(observation, dtype=np.float32)), state=state,
+                                  episode_start=episode_start, deterministic=deterministic)
+
+
+def read_card(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The card beside an agent zip (``{}`` when there is none); ``ValueError`` if it is not a
+    JSON object or names an unknown algorithm or knowledge class."""
+    card_path = Path(path).with_suffix(".json")
+    if not card_path.exists():
+        return {}
+    try:
+        card = json.loads(card_path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"agent card {card_path} is not valid JSON: {exc}") from None
+    if not isinstance(card, dict):
+        raise ValueError(f"agent card {card_path} must hold a JSON object, got {type(card).__name__}")
+    if card.get("algo") is not None and str(card["algo"]).lower() not in ALGOS:
+        raise ValueError(f"agent card {card_path}: unknown algorithm {card['algo']!r}; valid: {', '.join(ALGOS)}")
+    if "knowledge" in card:
+        check_knowledge(card["knowledge"], f"agent card {card_path}")
+    if not isinstance(card.get("env_kwargs", {}), dict):
+        raise ValueError(f"agent card {card_path}: env_kwargs must be a mapping")
+    return card
+
+
+def write_card(zip_path: str | os.PathLike[str], card: dict[str, Any]) -> Path:
+    """Write ``card`` beside ``zip_path`` (numpy scalars and arrays as JSON numbers/lists)."""
+    out = Path(zip_path).with_suffix(".json")
+    out.write_text(json.dumps(card, indent=2, default=_json_default) + "\n")
+    return out
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, tuple):
+        return list(o)
+    return repr(o)
+
+
+def load_agent(spec: str | os.PathLike[str], algo: str | None = None) -> Agent:
+    """Load a shipped agent by name (``"sac"``), a zip path, or ``"ALGO:PATH.zip"``.
+
+    A zip without a card is taken as trained on the default ``AHC-v0`` (causal, no
+    normalisation); ``algo`` (or the ``ALGO:`` prefix) names its algorithm then.
+    """
+    text = os.fspath(spec)
+    shipped = shipped_agents()
+    if text in shipped:
+        path = shipped[text]
+    else:
+        if ":" in text and text.split(":", 1)[0].lower() in ALGOS:
+            algo, text = text.split(":", 1)
+        path = Path(text)
+        if not path.exists():
+            known = ", ".join(shipped) or "none"
+            raise ValueError(f"no agent {text!r}: not a shipped agent ({known}) and no such file")
+    card = read_card(path)
+    algo = (card.get("algo") or algo or "").lower()
+    if not algo:
+        raise ValueError(f"agent {path} has no card; name its algorithm as ALGO:{path} (ALGO one of {', '.join(ALGOS)})")
+    model = algo_class(algo).load(path, device="cpu")
+    return Agent(name=card.get("name", path.stem), algo=algo, model=model,
+                 knowledge=check_knowledge(card.get("knowledge", "causal"), f"agent {path}"),
+                 env_kwargs=dict(card.get("env_kwargs", {})), path=path, sha256=file_sha256(path), card=card,
+                 normalizer=ObsNormalizer.from_stats(card.get("obs_normalization")))
+
+
+def space_mismatches(model: Any, observation_space: Any, action_space: Any, who: str = "model") -> list[str]:
+    """What differs between an SB3 model's spaces and an env's (empty when they fit)."""
+    problems = []
+    for label, theirs, ours in (("observation", model.observation_space, observation_space),
+                                ("action", model.action_space, action_space)):
+        if getattr(theirs, "shape", None) != getattr(ours, "shape", None):
+            problems.append(f"{label} shape {theirs.shape} ({who}) vs {ours.shape} (env)")
+        elif hasattr(theirs, "low") and not (np.allclose(theirs.low, ours.low) and np.allclose(theirs.high, ours.high)):
+            problems.append(f"{label} bounds differ ({who} {theirs} vs env {ours})")
+    return problems
+
+
+def check_spaces(agent: Agent, observation_space: Any, action_space: Any) -> None:
+    """Raise ValueError naming what differs between the agent's spaces and the env's."""
+    problems = space_mismatches(agent.model, observation_space, action_space, "agent")
+    if problems:
+        raise ValueError(f"agent {agent.name!r} does not fit this env: " + "; ".join(problems))
+
+
+__all__ = ["ALGOS", "VAR_FLOOR", "Agent", "NormalizedModel", "ObsNormalizer", "agents_dir", "algo_class",
+           "check_spaces", "file_sha256", "load_agent", "read_card", "shipped_agents", "space_mismatches",
+           "write_card"]
