@@ -18,17 +18,20 @@ import tempfile
 import time
 from collections import defaultdict
 
+from ahc_env.metrics import SCORED_S
+
 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--policies", help="comma-separated specs (default: the main job's)")
     parser.add_argument("--scenarios", help="comma-separated names (default: all)")
-    parser.add_argument("--duration", type=float, default=1000.0)
+    parser.add_argument("--duration", type=float, default=SCORED_S)
     parser.add_argument("--figures", help="also time the figures, written into this folder")
     parser.add_argument("--jobs", type=int, default=2, help="processes (2: the oracle in a worker)")
     args = parser.parse_args()
 
     t0 = time.perf_counter()
+    # Imported here on purpose: the benchmark reports their import time.
     from eval.db import open_db
     from eval.policies import default_policy_specs
     from eval.suite import SUITE, run_suite

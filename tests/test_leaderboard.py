@@ -393,7 +393,8 @@ def test_a_leaderboard_row_matches_an_independent_computation(name, tmp_path):
     hc, rms_z = _numpy_heave_compensation(h.t_s, h.z_winch, h.rope, inputs.setpoint, (60.0, 120.0))
     assert row["heave_compensation_pct"] == pytest.approx(hc, rel=1e-12, abs=1e-10)
     assert row["rms_uncompensated_m"] == pytest.approx(rms_z, rel=1e-12)
-    assert 50.0 < hc < 100.0 if name != "noise-high" else hc < 50.0  # PD amplifies the high noise
+    # PD compensates most of the sea, except under the high encoder noise, which it amplifies.
+    assert (hc < 50.0) if name == "noise-high" else (50.0 < hc < 100.0)
     # The harness convenience is the same path: the same numbers to the last digit.
     assert harness_run(baselines.make("pd"), sc, 1, 60.0).score.heave_compensation_pct == row["heave_compensation_pct"]
 

@@ -12,9 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from train.agent import load_agent, shipped_agents
+from ahc_env.agent_card import load_agent, shipped_agents
+from ahc_env.envs.ahc_env import episode_seed
+from eval.harness import run
+from eval.scenarios import EVAL_ENTROPY, eval_seed, get_scenario
 from train.config import HYPERPARAMS_DIR, load_hyperparams, read_yaml
-from train.train import VALIDATION_SEED, check_model_spaces, train
+from train.train import check_model_spaces, train, validation_seed
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ("ppo", "sac")
@@ -73,18 +76,23 @@ def test_seeds_reproducible(tmp_path):
     assert np.array_equal(load_agent(a).predict(obs)[0], load_agent(b).predict(obs)[0])
 
 
-@pytest.mark.parametrize("name", SHIPPED)
-def test_shipped_agent_runs_a_short_episode(name):
-    from eval.harness import run
-    from eval.scenarios import get_scenario
+#: Heave compensation (%) of the shipped agents on evaluation seed 0, 20 s scored, measured with
+#: ``eval.harness.run`` (ppo 97.90 / 99.14 / 98.30, sac 96.53 / 99.43 / 98.19 in slight / moderate /
+#: rough); each threshold is 0.5 point below, so a regression of the agent, its card's
+#: normalisation or the runner fails.
+SHIPPED_FLOORS = {"ppo": {"slight": 97.4, "moderate": 98.6, "rough": 97.8},
+                  "sac": {"slight": 96.0, "moderate": 98.9, "rough": 97.7}}
 
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_agent_scores_what_it_was_measured_at(name):
     assert name in shipped_agents(), f"shipped agent {name!r} missing from train/agents/"
     agent = load_agent(name)
     assert agent.knowledge == "causal" and agent.preview_s == 0.0 and agent.control_dt > 0
     assert len(agent.sha256) == 64
-    result = run(agent, get_scenario("moderate"), seed=0, scored_s=20.0, name=name, agent_kwargs=agent.env_kwargs)
-    assert np.isfinite(result.score.heave_compensation_pct)
-    assert result.score.heave_compensation_pct > 50.0
+    for sea, floor in SHIPPED_FLOORS[name].items():
+        pct = run(agent, get_scenario(sea), seed=0, scored_s=20.0).score.heave_compensation_pct
+        assert floor < pct < 100.0, (sea, pct)
 
 
 def test_shipped_cards_are_complete():
@@ -144,19 +152,31 @@ def test_zoo_format_parses(algo):
     assert cfg.algo_kwargs["policy_kwargs"]["net_arch"]
 
 
-def test_validation_seeds_are_not_evaluation_seeds():
-    """Validation episodes come from the env's own reset seeding, never EVAL_ENTROPY."""
-    import gymnasium as gym
+def _stream(ss: np.random.SeedSequence) -> tuple[int, ...]:
+    """What an episode draws from: the seed's pool (first 128 bits of its output) and spawn key."""
+    return (*ss.generate_state(4).tolist(), *ss.spawn_key)
 
-    import ahc_env  # noqa: F401
-    from eval.scenarios import get_scenario
 
-    env = gym.make("AHC-v0", episode_s=70.0)
-    env.reset(seed=VALIDATION_SEED)
-    z_val = env.unwrapped.episode.mru[:100, 0]
-    sc = get_scenario("moderate")
-    z_eval = sc.episode(0, 10.0).mru[:100, 0]
-    assert not np.allclose(z_val, z_eval)
+def test_training_and_validation_seeds_never_replay_an_evaluation_sea():
+    """Over the first 10^4 seeds of each: the episode seeds that training resets draw (sub-env
+    seed s, its first three episodes), the validation episodes and the evaluation seeds share no
+    random stream (every signal of an episode is spawned from that root, so a distinct root means
+    a distinct sea, disturbance and noise)."""
+    import gymnasium.utils.seeding as seeding
+
+    n = 10_000
+    evaluation = {_stream(eval_seed(j)) for j in range(n)}
+    assert len(evaluation) == n
+    validation = {_stream(validation_seed(i)) for i in range(n)}
+    assert len(validation) == n and not validation & evaluation
+    training = set()
+    for s in range(n):
+        rng = seeding.np_random(s)[0]
+        training.update(_stream(episode_seed(rng)) for _ in range(3))
+    assert len(training) == 3 * n and not training & evaluation
+    # The comparison does see a shared stream: an integer root that spells [EVAL_ENTROPY, j] in
+    # SeedSequence's 32-bit words is evaluation seed j.
+    assert _stream(np.random.SeedSequence(EVAL_ENTROPY | (7 << 32))) in evaluation
 
 
 @pytest.mark.skipif(importlib.util.find_spec("rl_zoo3") is None,

@@ -14,13 +14,13 @@ import json
 import shutil
 from pathlib import Path
 
+import torch
+
 from ahc_env.agent_card import agents_dir, algo_class, file_sha256, write_card
 from train.train import plot_curve
 
 
 def ship(src: str | Path, name: str, curve: str | Path | None = None, dest: Path | None = None) -> Path:
-    import torch  # lazy: torch is slow to import and only shipping needs it here
-
     torch.set_num_threads(1)
     src = Path(src)
     card = json.loads(src.with_suffix(".json").read_text())
