@@ -18,20 +18,19 @@ import tempfile
 import time
 from collections import defaultdict
 
-from ahc_env.metrics import SCORED_S
-
 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--policies", help="comma-separated specs (default: the main job's)")
     parser.add_argument("--scenarios", help="comma-separated names (default: all)")
-    parser.add_argument("--duration", type=float, default=SCORED_S)
+    parser.add_argument("--duration", type=float, help="scored seconds (default: ahc_env.metrics.SCORED_S)")
     parser.add_argument("--figures", help="also time the figures, written into this folder")
     parser.add_argument("--jobs", type=int, default=2, help="processes (2: the oracle in a worker)")
     args = parser.parse_args()
 
     t0 = time.perf_counter()
     # Imported here on purpose: the benchmark reports their import time.
+    from ahc_env.metrics import SCORED_S
     from eval.db import open_db
     from eval.policies import default_policy_specs
     from eval.suite import SUITE, run_suite
@@ -47,7 +46,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp, open_db(f"{tmp}/bench.db") as db:
         t1 = time.perf_counter()
-        suite = run_suite(specs, names, 0, args.duration, db=db, progress=progress, jobs=args.jobs)
+        suite = run_suite(specs, names, 0, args.duration or SCORED_S, db=db, progress=progress, jobs=args.jobs)
         suite_s = time.perf_counter() - t1
     per: dict[str, float] = defaultdict(float)
     last = t1 + suite.prepare_s

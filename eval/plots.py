@@ -1,6 +1,6 @@
 """PNG figures of a suite run: analogues of the study's Figs. 10-14, 16, 17 and a leaderboard chart.
 
-They are drawn from the plot data each run keeps in memory (:class:`eval.suite.PlotData`:
+They are drawn from the plot data each run keeps in memory (:class:`eval.metrics.PlotData`:
 time series every 0.1 s, PSDs of the 10 ms block-averaged compensated motion), never from the
 database. A figure whose scenario was not run is skipped.
 """
