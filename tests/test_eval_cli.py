@@ -153,3 +153,20 @@ def test_two_cli_processes_writing_one_database(tmp_path):
     con = sqlite3.connect(db)
     got = set(con.execute("SELECT policy, scenario FROM runs"))
     assert got == {(p, s) for p in ("pd", "lqi", "smc", "mpc", "mpc-causal", "smc-fd") for s in ("slight", "moderate")}
+
+
+def test_evaluation_imports_no_training_code_and_no_torch():
+    """eval is the top layer: it reaches the agents through ahc_env.agent_card, and the CLI's
+    start-up (``ahc-eval list``, a baseline-only suite) loads neither train nor torch/SB3."""
+    code = textwrap.dedent("""
+        import sys
+        import eval.cli, eval.suite, eval.runners, eval.policies, eval.reproduce, eval.findings, eval.harness
+        from eval.policies import shipped_agent_names
+        assert shipped_agent_names() == ["ppo", "sac"], shipped_agent_names()
+        bad = sorted(m for m in sys.modules if m.split(".")[0] in ("train", "torch", "stable_baselines3"))
+        print(bad)
+    """)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip() == "[]"

@@ -190,3 +190,31 @@ def test_rl_zoo3_trains_on_ahc(algo, tmp_path):
     proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert list(tmp_path.rglob("AHC-v0.zip")), proc.stdout[-2000:]
+
+
+def test_the_one_normaliser_floors_constant_components_and_names_bad_stats():
+    from ahc_env.agent_card import ObsNormalizer
+
+    norm = ObsNormalizer.from_stats({"mean": [1.0, 2.0], "var": [4.0, 0.0], "clip": 3.0, "epsilon": 0.0})
+    # (obs - mean) / sqrt(var); a component constant in training keeps unit scale; clipped at +-3.
+    assert np.array_equal(norm(np.array([3.0, 2.5], dtype=np.float32)), np.array([1.0, 0.5], dtype=np.float32))
+    assert np.array_equal(norm(np.array([100.0, -100.0], dtype=np.float32)), np.array([3.0, -3.0], dtype=np.float32))
+    assert ObsNormalizer.from_stats(None) is None
+    with pytest.raises(ValueError, match="lacks 'var'"):
+        ObsNormalizer.from_stats({"mean": [0.0]})
+    with pytest.raises(ValueError, match="one length"):
+        ObsNormalizer.from_stats({"mean": [0.0, 1.0], "var": [1.0]})
+
+
+def test_a_bad_card_is_named(tmp_path):
+    zip_path = tmp_path / "agent.zip"
+    zip_path.write_bytes(b"not a model")
+    zip_path.with_suffix(".json").write_text('{"algo": "dqn"}')
+    with pytest.raises(ValueError, match="unknown algorithm 'dqn'"):
+        load_agent(zip_path)
+    zip_path.with_suffix(".json").write_text('{"algo": "sac", "knowledge": "psychic"}')
+    with pytest.raises(ValueError, match="knowledge 'psychic'"):
+        load_agent(zip_path)
+    zip_path.with_suffix(".json").write_text("[1, 2]")
+    with pytest.raises(ValueError, match="must hold a JSON object"):
+        load_agent(zip_path)
