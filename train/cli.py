@@ -21,7 +21,7 @@ import math
 import sys
 from pathlib import Path
 
-from train.agent import ALGOS
+from ahc_env.agent_card import ALGOS
 
 #: The shipped agents' folder, which ahc-train never writes (train.ship does).
 SHIPPED_DIR = Path(__file__).resolve().parent / "agents"
