@@ -1,4 +1,5 @@
-"""Classical baselines of the study (PD, LQI, MPC, SMC) and the physical-limit oracle.
+"""Classical baselines of the study (PD, LQI, MPC, SMC), the causal controllers that see what the
+agents see (ff-pd, lqg, mpc-predict) and the physical-limit oracle.
 
 ``baselines.make("pd")`` builds one by name (case-insensitive); :data:`NAMES` lists them.
 Every controller shares the interface of :mod:`baselines.base`.
@@ -35,6 +36,21 @@ def _mpc(name: str) -> Callable[[], Controller]:
     return build
 
 
+def _ff_pd() -> Controller:
+    from baselines.ff_pd import FFPDController
+    return FFPDController()
+
+
+def _lqg() -> Controller:
+    from baselines.lqg import LQGController
+    return LQGController()
+
+
+def _mpc_predict() -> Controller:
+    from baselines.mpc_predict import MPCPredictController
+    return MPCPredictController()
+
+
 def _oracle() -> Controller:
     from baselines.oracle import OracleController
     return OracleController()
@@ -50,6 +66,10 @@ _REGISTRY: dict[str, Callable[[], Controller]] = {
     "smc-eq37": _smc("smc-eq37", divide_by_ca3b=False),
     "smc-fd": _smc("smc-fd", derivatives="finite-difference"),
     "oracle": _oracle,
+    # causal: the MRU's samples up to now, a predictor identified from them (baselines.predictor)
+    "ff-pd": _ff_pd,
+    "lqg": _lqg,
+    "mpc-predict": _mpc_predict,
 }
 #: Registered controller names.
 NAMES = tuple(_REGISTRY)

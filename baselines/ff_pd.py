@@ -1,0 +1,72 @@
+"""``ff-pd``: the industry's active-heave-compensation law (SPEC section 6), causal.
+
+The MRU's heave velocity ``v`` and acceleration ``a`` are fed forward through the inverted swash
+lag, and a PD loop holds the payload ``p = z + y_m`` on its setpoint ``s``::
+
+    u = -(v + T a) / v_full - Kp (p - s) - Kd p'          p' = v + zw_dot (rope speed, measured)
+
+Derivation on the nominal plant (``WinchParams()``), not fitted to any scenario:
+
+* Feedforward. Below the hydraulic mode (-12.5 +- 41.4i rad/s) the rope speed is
+  ``v_full x_p`` (``v_full`` = 1.125 m/s at full swash) and the swash follows the command through
+  ``x_p + Tw x_p' = u`` (``Tw`` = 1 s). Holding the payload still needs ``zw_dot = -v``, so
+  ``u = -(v + Tw a) / v_full``. The command is held over each control period ``Ts``, a delay of
+  ``Ts / 2`` on average, which the acceleration term absorbs: ``T = Tw + Ts / 2``.
+* Feedback. With the same low-frequency model the payload error obeys
+  ``Tw e'' + e' = -v_full (Kp e + Kd e')``: ``Kp = wn^2 Tw / v_full`` and
+  ``Kd = (2 zeta wn Tw - 1) / v_full``. ``wn`` = 2 rad/s (a decade below the hydraulic mode and
+  ten times below the 20 Hz sampling) and ``zeta`` = 0.7 give Kp 3.56, Kd 1.60 s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ahc_env.plant import WinchParams
+from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
+from baselines.causal_loop import LAW_FF_PD, check_finite_inputs, run_causal
+
+
+@dataclass(frozen=True)
+class FFPDConfig:
+    """Design choices of ``ff-pd``: control period (s), closed-loop ``wn`` (rad/s) and damping."""
+
+    control_dt: float = 0.05
+    wn_rad_s: float = 2.0
+    zeta: float = 0.7
+    command_limit: float = COMMAND_LIMIT
+
+    def __post_init__(self):
+        for name in ("control_dt", "wn_rad_s", "zeta", "command_limit"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+
+
+def ff_pd_gains(config: FFPDConfig = FFPDConfig(), nominal: WinchParams = WinchParams()) -> np.ndarray:
+    """``[T, v_full, Kp, Kd]`` of the law for the nominal winch (see the module docstring)."""
+    tw = nominal.swash_time_constant_s
+    v_full = nominal.max_rope_speed_m_s
+    kp = config.wn_rad_s**2 * tw / v_full
+    kd = (2 * config.zeta * config.wn_rad_s * tw - 1.0) / v_full
+    return np.array([tw + 0.5 * config.control_dt, v_full, kp, kd])
+
+
+class FFPDController(Controller):
+    """MRU feedforward through the inverted swash lag plus PD on the payload error (causal)."""
+
+    name = "ff-pd"
+    knowledge = "causal"
+
+    def __init__(self, config: FFPDConfig = FFPDConfig(), nominal: WinchParams | None = None) -> None:
+        self.config = config
+        self.nominal = nominal if nominal is not None else WinchParams()
+        self.control_dt = config.control_dt
+        self.gains = ff_pd_gains(config, self.nominal)
+
+    def run(self, inputs: LoopInputs) -> LoopHistory:
+        check_finite_inputs(inputs)
+        return run_causal(LAW_FF_PD, self.gains, inputs, self.config.control_dt, self.config.command_limit)
+

@@ -1,0 +1,64 @@
+"""``mpc-predict``: the constrained MPC with the vessel-motion predictor's forecast as its preview.
+
+The MPC is :mod:`baselines.mpc`'s (condensed QP over the moves, swash end stops and command limit
+as constraints, the dual active-set solver :func:`baselines.mpc.solve_qp_nb`), built on the
+*nominal* winch with the ``mpc-tuned`` weights (``49 e^2 + 1e-3 u^2 + 1e-4 du^2``, 4 s horizon,
+20 free moves: SPEC section 4). What differs is what it knows: the reference it previews is
+``r_j = s - z_hat(t + j Ts)``, the setpoint commanded now and the AR forecast of the net heave
+(:mod:`baselines.predictor`, identified during the run from the MRU samples seen so far), and
+the rope length is the Kalman estimate of :mod:`baselines.lqg`. So it is causal: it anticipates
+the swash limit on a forecast rather than on the true future. Until the predictor is fitted the
+``ff-pd`` law runs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from ahc_env.plant import WinchParams
+from baselines.base import Controller, LoopHistory, LoopInputs
+from baselines.causal_loop import LAW_MPC, check_finite_inputs, run_causal
+from baselines.ff_pd import FFPDConfig, ff_pd_gains
+from baselines.lqg import LQGConfig, kalman_gain
+from baselines.mpc import TUNED, MPCConfig, condense
+
+#: The MPC of ``mpc-predict``: ``mpc-tuned``'s weights and horizons.
+PREDICT = replace(TUNED, name="mpc-predict", preview=True)
+
+
+class MPCPredictController(Controller):
+    """Constrained MPC previewing the predictor's forecast (causal).
+
+    Parameters
+    ----------
+    config : MPCConfig
+        Weights, horizons and limits (default :data:`PREDICT`).
+    estimator : LQGConfig
+        Control period, predictor and Kalman-filter settings (shared with ``lqg``).
+    nominal : WinchParams, optional
+        The design model (default ``WinchParams()``); never the scenario's winch.
+    """
+
+    name = "mpc-predict"
+    knowledge = "causal"
+
+    def __init__(self, config: MPCConfig = PREDICT, estimator: LQGConfig = LQGConfig(),
+                 nominal: WinchParams | None = None) -> None:
+        if abs(config.Ts - estimator.control_dt) > 1e-12:
+            raise ValueError(f"config.Ts ({config.Ts}) must equal estimator.control_dt ({estimator.control_dt})")
+        self.config = config
+        self.estimator = estimator
+        self.nominal = nominal if nominal is not None else WinchParams()
+        self.control_dt = config.Ts
+        self.qp = condense(config, self.nominal)
+        self.kf_gain = kalman_gain(estimator)
+        self.ff = ff_pd_gains(FFPDConfig(control_dt=config.Ts), self.nominal)
+
+    def run(self, inputs: LoopInputs) -> LoopHistory:
+        """Closed loop over ``inputs``; ``extra["control_time_s"]``: compute time per update."""
+        check_finite_inputs(inputs)
+        c, e, qp = self.config, self.estimator, self.qp
+        mpc = (qp.Fx, qp.Fr, qp.r_weight, qp.J, qp.G, qp.Gt, qp.h0, qp.hx)
+        return run_causal(LAW_MPC, self.ff, inputs, c.Ts, c.command_limit, n_fit=e.samples(e.fit_s),
+                          refit_every=e.samples(e.refit_s), order=e.order, window=e.samples(e.window_s),
+                          horizon=c.Np, kalman=self.kf_gain, mpc=mpc)

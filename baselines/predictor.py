@@ -1,0 +1,261 @@
+"""Causal vessel-motion predictor: an autoregressive model of the net heave, identified on line.
+
+The model
+---------
+The MRU's net heave ``z_k = z_winch(k Ts)`` sampled every ``Ts`` (20 Hz by default) is modelled
+as an AR(p) process::
+
+    z_k = a_1 z_{k-1} + a_2 z_{k-2} + ... + a_p z_{k-p} + e_k
+
+Its coefficients are identified *causally*, from the samples a controller has already seen:
+:meth:`ARPredictor.fit` solves the least-squares problem over a history (a controller calls it
+once its warm-up record is long enough, e.g. after 30 s of the 60 s unscored start-up; QR, not
+normal equations, because at 20 Hz a wave record's lagged samples are nearly collinear), and
+:meth:`ARPredictor.update` then takes each new sample: it shifts the lag buffer and, every
+``refit_every`` samples, re-identifies the coefficients on the latest ``window`` samples.
+:meth:`ARPredictor.forecast` iterates the model over the horizon from the latest ``p`` samples
+(the certainty-equivalent ``h``-step forecast: unknown future innovations set to zero).
+
+Nothing here knows the sea state: the model is the same for every scenario and learns only
+from the samples it is given.
+
+The state lives in flat float64 arrays so the compiled closed loops of the controllers
+(:mod:`baselines.lqg`, :mod:`baselines.mpc_predict`) run the very same kernels
+(:func:`ar_fit_nb`, :func:`ar_update_nb`, :func:`ar_refit_nb`, :func:`ar_forecast_nb`) as this class.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["ARPredictor", "ar_fit_nb", "ar_refit_nb", "ar_update_nb", "ar_forecast_nb", "forecast_errors"]
+
+#: Default model order and sample time: AR(12) at 20 Hz (0.6 s of lags).
+DEFAULT_ORDER = 12
+DEFAULT_DT_S = 0.05
+
+
+@numba.njit(cache=True)
+def ar_fit_nb(history, order, coef):
+    """Least-squares AR(``order``) fit of ``history`` (oldest first) into ``coef`` (order,).
+
+    Solved by ``lstsq`` (LAPACK's SVD-based ``gelsd``), not normal equations: at 20 Hz the
+    lagged samples of a wave record are nearly collinear. Returns the rms one-step residual.
+    """
+    n = history.shape[0] - order
+    X = np.empty((n, order))
+    y = np.empty(n)
+    for i in range(n):
+        t = i + order
+        y[i] = history[t]
+        for j in range(order):
+            X[i, j] = history[t - 1 - j]
+    sol, _, _, _ = np.linalg.lstsq(X, y)
+    res = 0.0
+    for i in range(n):
+        e = y[i]
+        for j in range(order):
+            e -= sol[j] * X[i, j]
+        res += e * e
+    for j in range(order):
+        coef[j] = sol[j]
+    return math.sqrt(res / max(n, 1))
+
+
+@numba.njit(cache=True)
+def ar_update_nb(coef, lags, ring, count, sample):
+    """Take one new sample: shift it into ``lags`` (latest first) and into the ring buffer.
+
+    ``ring`` holds the last ``ring.size`` samples, sample ``i`` (0-based count) at
+    ``ring[i % ring.size]``; ``count`` is the number of samples stored before this one.
+    Returns the one-step prediction error of the current coefficients.
+    """
+    p = coef.shape[0]
+    pred = 0.0
+    for j in range(p):
+        pred += coef[j] * lags[j]
+    for j in range(p - 1, 0, -1):
+        lags[j] = lags[j - 1]
+    lags[0] = sample
+    ring[count % ring.shape[0]] = sample
+    return sample - pred
+
+
+@numba.njit(cache=True)
+def ar_refit_nb(coef, ring, count, order, scratch):
+    """Least-squares refit of ``coef`` on the ring buffer's samples (oldest first).
+
+    ``count`` samples have been stored in total; ``scratch`` holds at least ``ring.size``
+    float64. Returns the rms one-step residual.
+    """
+    m = ring.shape[0]
+    n = min(count, m)
+    start = count - n
+    for i in range(n):
+        scratch[i] = ring[(start + i) % m]
+    return ar_fit_nb(scratch[:n], order, coef)
+
+
+@numba.njit(cache=True)
+def ar_forecast_nb(coef, lags, out, work):
+    """``out[h] = z_hat(k + h + 1)``, the ``h + 1``-step forecast from ``lags`` (latest first).
+
+    ``work`` is scratch of at least ``order`` float64.
+    """
+    p = coef.shape[0]
+    buf = work[:p]
+    for j in range(p):
+        buf[j] = lags[j]
+    for h in range(out.shape[0]):
+        s = 0.0
+        for j in range(p):
+            s += coef[j] * buf[j]
+        for j in range(p - 1, 0, -1):
+            buf[j] = buf[j - 1]
+        buf[0] = s
+        out[h] = s
+
+
+def _check_finite(name: str, values: np.ndarray) -> None:
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"{name} contains NaN or inf; the predictor needs finite MRU samples")
+
+
+class ARPredictor:
+    """AR(p) forecaster of the net heave, fitted on a causal history and updated per sample.
+
+    Parameters
+    ----------
+    order : int
+        Model order ``p`` (default 12).
+    dt_s : float
+        Sample time of the samples it is given, s (default 0.05: 20 Hz).
+    refit_every : int
+        Re-identify the coefficients every this many :meth:`update` samples, by least squares
+        on the last ``window`` samples (0: keep the coefficients of :meth:`fit`).
+    window : int
+        Samples kept for the refits (default 2400: the last 120 s at 20 Hz).
+
+    Recursive least squares would refine the coefficients at every sample, but at 20 Hz its
+    covariance (the inverse of a Gram matrix with condition number near 1e16) loses all
+    precision and the model goes unstable within seconds (measured: 4 s forecast errors of
+    1e3-1e4 % of the signal); a periodic QR refit on a sliding window is the robust recursion.
+
+    Examples
+    --------
+    >>> pred = ARPredictor()
+    >>> pred.fit(z_history)           # samples seen so far, oldest first, every dt_s
+    >>> pred.update(z_now)            # each new sample
+    >>> z_future = pred.forecast(80)  # z at t + dt_s, ..., t + 80 dt_s
+    """
+
+    def __init__(self, order: int = DEFAULT_ORDER, dt_s: float = DEFAULT_DT_S, refit_every: int = 0,
+                 window: int = 2400) -> None:
+        if not isinstance(order, (int, np.integer)) or order < 1:
+            raise ValueError(f"order must be a positive integer, got {order!r}")
+        if not (math.isfinite(dt_s) and dt_s > 0):
+            raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
+        if not isinstance(refit_every, (int, np.integer)) or refit_every < 0:
+            raise ValueError(f"refit_every must be a non-negative integer, got {refit_every!r}")
+        if not isinstance(window, (int, np.integer)) or window < 4 * order:
+            raise ValueError(f"window must be an integer >= 4 * order = {4 * order}, got {window!r}")
+        self.order = int(order)
+        self.dt_s = float(dt_s)
+        self.refit_every = int(refit_every)
+        self.window = int(window)
+        self.coef = np.zeros(self.order)
+        self.lags = np.zeros(self.order)
+        self.residual_rms = math.nan
+        self._ring = np.zeros(self.window)
+        self._scratch = np.zeros(self.window)
+        self._work = np.zeros(self.order)
+        self._count = 0
+        self._since_fit = 0
+
+    @property
+    def min_history(self) -> int:
+        """Samples :meth:`fit` needs: ``4 p`` (at least three equations per coefficient)."""
+        return 4 * self.order
+
+    @property
+    def fitted(self) -> bool:
+        return self._count > 0
+
+    def fit(self, history: np.ndarray) -> "ARPredictor":
+        """Identify the coefficients by least squares on ``history`` (samples every ``dt_s``,
+        oldest first) and load its last ``p`` samples as the lag buffer."""
+        h = np.ascontiguousarray(history, dtype=np.float64).reshape(-1)
+        if h.size < self.min_history:
+            raise ValueError(f"history has {h.size} samples; an AR({self.order}) fit needs at least "
+                             f"{self.min_history}")
+        _check_finite("history", h)
+        self.residual_rms = float(ar_fit_nb(h, self.order, self.coef))
+        self.lags[:] = h[::-1][:self.order]
+        kept = h[-self.window:]
+        self._ring[:kept.size] = kept
+        self._count = kept.size
+        self._since_fit = 0
+        return self
+
+    def update(self, sample: float) -> float:
+        """Take the next sample (``dt_s`` after the last); return its one-step prediction error
+        (of the coefficients before any refit this sample triggers)."""
+        self._require_fit("update")
+        s = float(sample)
+        if not math.isfinite(s):
+            raise ValueError(f"sample must be finite, got {sample!r}")
+        err = float(ar_update_nb(self.coef, self.lags, self._ring, self._count, s))
+        self._count += 1
+        self._since_fit += 1
+        if self.refit_every and self._since_fit >= self.refit_every:
+            self.residual_rms = float(ar_refit_nb(self.coef, self._ring, self._count, self.order, self._scratch))
+            self._since_fit = 0
+        return err
+
+    def forecast(self, horizon: int) -> np.ndarray:
+        """``z`` forecast at ``t + dt_s, ..., t + horizon dt_s`` (shape (horizon,)), ``t`` the
+        latest sample's time."""
+        self._require_fit("forecast")
+        if not isinstance(horizon, (int, np.integer)) or horizon < 1:
+            raise ValueError(f"horizon must be a positive integer number of samples, got {horizon!r}")
+        out = np.empty(int(horizon))
+        ar_forecast_nb(self.coef, self.lags, out, self._work)
+        return out
+
+    def poles(self) -> np.ndarray:
+        """Roots of ``1 - a_1 q^-1 - ... - a_p q^-p`` (discrete-time poles of the model)."""
+        return np.roots(np.concatenate([[1.0], -self.coef]))
+
+    def _require_fit(self, what: str) -> None:
+        if not self.fitted:
+            raise ValueError(f"cannot {what} before fit(): the predictor needs at least "
+                             f"{self.min_history} samples of history (AR({self.order}))")
+
+
+def forecast_errors(z: np.ndarray, dt_s: float, fit_samples: int, horizons_s: tuple[float, ...],
+                    predictor: ARPredictor | None = None) -> dict[float, float]:
+    """Rms forecast error as a fraction of the signal's rms, per horizon, run causally over ``z``.
+
+    ``z`` is sampled every ``dt_s``; the predictor is fitted on the first ``fit_samples``, then
+    updated with every later sample and asked for its forecast after each; errors are collected
+    wherever the forecast target lies inside the record.
+    """
+    pred = predictor or ARPredictor(dt_s=dt_s)
+    z = np.asarray(z, dtype=float)
+    steps = [int(round(h / dt_s)) for h in horizons_s]
+    hmax = max(steps)
+    pred.fit(z[:fit_samples])
+    sq = np.zeros(len(steps))
+    cnt = np.zeros(len(steps))
+    for k in range(fit_samples, z.size):
+        pred.update(z[k])
+        if k + hmax < z.size:
+            f = pred.forecast(hmax)
+            for i, s in enumerate(steps):
+                sq[i] += (f[s - 1] - z[k + s]) ** 2
+                cnt[i] += 1
+    sig = float(np.sqrt(np.mean(z[fit_samples:] ** 2)))
+    return {h: float(np.sqrt(sq[i] / cnt[i]) / sig) for i, h in enumerate(horizons_s)}
