@@ -41,6 +41,23 @@ def ff_pd_law(z_vel, z_acc, payload_err, payload_vel, ff):
 
 
 @numba.njit(cache=True)
+def preview_on_lags(ar_coef, Kf, kw, unit, fc, work):
+    """``kw`` with ``sum_j Kf_j z_hat(k + 1 + j) = kw . lags``: the AR forecast is linear in the
+    lag buffer, so the LQ preview sum collapses to ``p`` gains per fit (the augmented-system
+    LQ gain on the wave states)."""
+    p = ar_coef.shape[0]
+    for i in range(p):
+        for j in range(p):
+            unit[j] = 0.0
+        unit[i] = 1.0
+        ar_forecast_nb(ar_coef, unit, fc, work)
+        acc = 0.0
+        for h in range(Kf.shape[0]):
+            acc += Kf[h] * fc[h]
+        kw[i] = acc
+
+
+@numba.njit(cache=True)
 def causal_loop(law, steps_per, ref, setpoint, noise, dist, coef, u_limit, ff,
                 n_fit, refit_every, ar_coef, ring, horizon,
                 h_s, kf_gain, K, Kf,
@@ -64,6 +81,8 @@ def causal_loop(law, steps_per, ref, setpoint, noise, dist, coef, u_limit, ff,
     fc = np.zeros(max(horizon, 1))
     work = np.zeros(p)
     scratch = np.zeros(ring.shape[0])
+    kw = np.zeros(p)
+    unit = np.zeros(p)
     count = 0
     fitted = False
     fits = 0
@@ -89,13 +108,12 @@ def causal_loop(law, steps_per, ref, setpoint, noise, dist, coef, u_limit, ff,
             ar_update_nb(ar_coef, lags, ring, count, z)
             count += 1
             if law != LAW_FF_PD:
-                if count == n_fit:
+                if count == n_fit or (fitted and refit_every > 0 and (count - n_fit) % refit_every == 0):
                     ar_refit_nb(ar_coef, ring, count, p, scratch)
                     fitted = True
                     fits += 1
-                elif fitted and refit_every > 0 and (count - n_fit) % refit_every == 0:
-                    ar_refit_nb(ar_coef, ring, count, p, scratch)
-                    fits += 1
+                    if law == LAW_LQG:
+                        preview_on_lags(ar_coef, Kf, kw, unit, fc, work)
             # 2. rope-length Kalman filter: the odometer (rope speed integrated at the plant step)
             # drives the prediction, the noisy encoder corrects it
             zw_pred = zw_hat + (odo - odo_last)
@@ -112,11 +130,10 @@ def causal_loop(law, steps_per, ref, setpoint, noise, dist, coef, u_limit, ff,
                 else:
                     u = ff_pd_law(v, a, z + zw_hat - s, v + x[2], ff)
             elif law == LAW_LQG:
-                ar_forecast_nb(ar_coef, lags, fc, work)
                 # state with the rope measured from the setpoint (steady state: zw = s)
                 u = -(K[0] * xh[0] + K[1] * xh[1] + K[2] * xh[2] + K[3] * (xh[3] - s))
-                for j in range(horizon):
-                    u -= Kf[j] * fc[j]
+                for j in range(p):
+                    u -= kw[j] * lags[j]
             else:
                 ar_forecast_nb(ar_coef, lags, fc, work)
                 n_p = Fr.shape[1]

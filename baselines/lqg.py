@@ -68,7 +68,7 @@ class LQGConfig:
     preview_steps: int = 120
     order: int = 12
     fit_s: float = 30.0
-    refit_s: float = 10.0
+    refit_s: float = 60.0
     window_s: float = 120.0
     encoder_std_m: float = 0.05
     odometer_std_m: float = 1e-5

@@ -39,10 +39,52 @@ DEFAULT_DT_S = 0.05
 
 
 @numba.njit(cache=True)
+def householder_lstsq_nb(X, y):
+    """Least-squares solution of ``X b = y`` by Householder QR (``X`` and ``y`` are overwritten).
+
+    Single-threaded loops: a refit inside a closed loop must not wait on a threaded LAPACK.
+    """
+    n, p = X.shape
+    for j in range(p):
+        sigma = 0.0
+        for i in range(j, n):
+            sigma += X[i, j] * X[i, j]
+        norm = math.sqrt(sigma)
+        if norm == 0.0:
+            continue
+        alpha = -norm if X[j, j] >= 0.0 else norm
+        vnorm2 = sigma - 2.0 * alpha * X[j, j] + alpha * alpha
+        X[j, j] -= alpha
+        for c in range(j + 1, p):
+            t = 0.0
+            for i in range(j, n):
+                t += X[i, j] * X[i, c]
+            t *= 2.0 / vnorm2
+            for i in range(j, n):
+                X[i, c] -= t * X[i, j]
+        t = 0.0
+        for i in range(j, n):
+            t += X[i, j] * y[i]
+        t *= 2.0 / vnorm2
+        for i in range(j, n):
+            y[i] -= t * X[i, j]
+        X[j, j] = alpha
+    b = np.zeros(p)
+    for j in range(p - 1, -1, -1):
+        if X[j, j] == 0.0:
+            continue
+        t = y[j]
+        for c in range(j + 1, p):
+            t -= X[j, c] * b[c]
+        b[j] = t / X[j, j]
+    return b
+
+
+@numba.njit(cache=True)
 def ar_fit_nb(history, order, coef):
     """Least-squares AR(``order``) fit of ``history`` (oldest first) into ``coef`` (order,).
 
-    Solved by ``lstsq`` (LAPACK's SVD-based ``gelsd``), not normal equations: at 20 Hz the
+    Solved by Householder QR (:func:`householder_lstsq_nb`), not normal equations: at 20 Hz the
     lagged samples of a wave record are nearly collinear. Returns the rms one-step residual.
     """
     n = history.shape[0] - order
@@ -53,7 +95,7 @@ def ar_fit_nb(history, order, coef):
         y[i] = history[t]
         for j in range(order):
             X[i, j] = history[t - 1 - j]
-    sol, _, _, _ = np.linalg.lstsq(X, y)
+    sol = householder_lstsq_nb(X.copy(), y.copy())
     res = 0.0
     for i in range(n):
         e = y[i]
@@ -152,7 +194,7 @@ class ARPredictor:
     >>> z_future = pred.forecast(80)  # z at t + dt_s, ..., t + 80 dt_s
     """
 
-    def __init__(self, order: int = DEFAULT_ORDER, dt_s: float = DEFAULT_DT_S, refit_every: int = 0,
+    def __init__(self, order: int = DEFAULT_ORDER, dt_s: float = DEFAULT_DT_S, refit_every: int = 1200,
                  window: int = 2400) -> None:
         if not isinstance(order, (int, np.integer)) or order < 1:
             raise ValueError(f"order must be a positive integer, got {order!r}")
