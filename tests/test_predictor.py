@@ -1,0 +1,87 @@
+"""The vessel-motion predictor (baselines.predictor): identification, forecasts, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from baselines.predictor import ARPredictor, ar_forecast_nb, forecast_errors
+
+
+def _ar_process(coef: np.ndarray, n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    e = rng.standard_normal(n + 500)
+    z = np.zeros(n + 500)
+    p = coef.size
+    for k in range(p, z.size):
+        z[k] = coef @ z[k - p:k][::-1] + e[k]
+    return z[500:]
+
+
+def test_recovers_known_ar_coefficients():
+    # two damped resonances (poles 0.95 e^{+-0.3i}, 0.9 e^{+-1.1i}): a stable AR(4)
+    poles = [0.95 * np.exp(0.3j), 0.95 * np.exp(-0.3j), 0.9 * np.exp(1.1j), 0.9 * np.exp(-1.1j)]
+    coef = -np.real(np.poly(poles))[1:]
+    z = _ar_process(coef, 40000, seed=3)
+    pred = ARPredictor(order=4, dt_s=1.0).fit(z)
+    np.testing.assert_allclose(pred.coef, coef, atol=0.01)
+    assert pred.residual_rms == pytest.approx(1.0, rel=0.02)
+    np.testing.assert_allclose(np.sort_complex(pred.poles()), np.sort_complex(np.array(poles)), atol=0.01)
+
+
+def test_forecasts_a_pure_sinusoid_exactly():
+    dt, w = 0.05, 0.7
+    t = np.arange(2000) * dt
+    z = 1.3 * np.sin(w * t + 0.4)
+    pred = ARPredictor(order=2, dt_s=dt, refit_every=0).fit(z[:600])
+    for k in range(600, 700):
+        pred.update(z[k])
+    f = pred.forecast(400)
+    np.testing.assert_allclose(f, z[700:1100], atol=1e-9)
+    np.testing.assert_allclose(pred.coef, [2 * np.cos(w * dt), -1.0], atol=1e-12)
+
+
+def test_refit_tracks_a_changed_process_and_kernel_matches_class():
+    a = np.array([1.6, -0.8])
+    b = np.array([0.5, 0.3])
+    z = np.concatenate([_ar_process(a, 3000, 1), _ar_process(b, 3000, 2)])
+    pred = ARPredictor(order=2, dt_s=1.0, refit_every=500, window=2000).fit(z[:3000])
+    np.testing.assert_allclose(pred.coef, a, atol=0.05)
+    for s in z[3000:]:
+        pred.update(s)
+    np.testing.assert_allclose(pred.coef, b, atol=0.05)
+    out = np.empty(7)
+    ar_forecast_nb(pred.coef, pred.lags, out, np.empty(2))
+    np.testing.assert_array_equal(out, pred.forecast(7))
+
+
+def test_forecast_error_grows_with_horizon_on_a_wave_like_record():
+    rng = np.random.default_rng(0)
+    t = np.arange(6000) * 0.05
+    w = rng.uniform(0.4, 1.2, 30)
+    z = sum(np.sin(wi * t + ph) for wi, ph in zip(w, rng.uniform(0, 2 * np.pi, 30))) / 5
+    err = forecast_errors(z, 0.05, 1200, (0.5, 2.0, 8.0))
+    assert err[0.5] < err[2.0] < err[8.0]
+    assert err[0.5] < 1e-3
+
+
+def test_bad_input_raises_value_error():
+    pred = ARPredictor(order=12)
+    with pytest.raises(ValueError, match="before fit"):
+        pred.forecast(10)
+    with pytest.raises(ValueError, match="before fit"):
+        pred.update(0.1)
+    with pytest.raises(ValueError, match="needs at least 48"):
+        pred.fit(np.zeros(20))
+    z = np.sin(np.arange(200) * 0.05)
+    bad = z.copy()
+    bad[50] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        pred.fit(bad)
+    pred.fit(z)
+    with pytest.raises(ValueError, match="finite"):
+        pred.update(float("nan"))
+    with pytest.raises(ValueError, match="horizon"):
+        pred.forecast(0)
+    with pytest.raises(ValueError, match="order"):
+        ARPredictor(order=0)
