@@ -1,0 +1,79 @@
+"""Benchmark: real-time factor of the causal controllers (ff-pd, lqg, mpc-predict) on a 1060 s
+record (1 ms plant), against the paper's PD in the same run, and the predictor's update cost.
+
+Real-time factor = simulated seconds / wall seconds of the closed loop (best of ``--repeats``
+after a warm-up run that loads the compiled loops). Goals (the causal-limit issue): ff-pd and
+lqg >= 10000x, mpc-predict >= 1000x; a predictor update <= 20 us per sample (the compiled
+kernel as the loops call it, refits included, and the Python method).
+
+Run: ``python benchmarks/bench_causal.py [--sea moderate] [--repeats 3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numba
+import numpy as np
+
+import baselines
+from baselines.base import episode_loop_inputs
+from baselines.predictor import ARPredictor, ar_refit_nb, ar_update_nb
+from eval.scenarios import get_scenario
+
+
+@numba.njit(cache=True)
+def _updates(z, coef, lags, ring, scratch, refit_every):
+    count = 0
+    for k in range(z.shape[0]):
+        ar_update_nb(coef, lags, ring, count, z[k])
+        count += 1
+        if refit_every > 0 and count % refit_every == 0:
+            ar_refit_nb(coef, ring, count, coef.shape[0], scratch)
+    return count
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--sea", default="moderate")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    scenario = get_scenario(args.sea)
+    config = scenario.config(1000.0)
+    episode = scenario.episode(0)
+    inputs = episode_loop_inputs(episode, config.sim_dt, config.episode_s)
+    simulated = inputs.t_s[-1]
+    print(f"{args.sea}, {simulated:g} s simulated at a {inputs.dt_s * 1e3:g} ms plant step")
+    print(f"{'controller':<12} {'wall s':>8} {'real-time x':>12} {'vs pd':>7}")
+    rtf = {}
+    for name in ("pd", "ff-pd", "lqg", "mpc-predict"):
+        controller = baselines.make(name)
+        controller.run(inputs)
+        walls = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            controller.run(inputs)
+            walls.append(time.perf_counter() - t0)
+        rtf[name] = simulated / min(walls)
+        print(f"{name:<12} {min(walls):8.4f} {rtf[name]:12.0f} {rtf[name] / rtf['pd']:7.2f}")
+
+    z = episode.net_heave.evaluate(np.arange(0.0, simulated, 0.05), 0)
+    pred = ARPredictor()
+    pred.fit(z[:600])
+    coef, lags = pred.coef.copy(), pred.lags.copy()
+    ring, scratch = np.zeros(pred.window), np.zeros(pred.window)
+    _updates(z[:1300], coef.copy(), lags.copy(), ring.copy(), scratch, pred.refit_every)
+    t0 = time.perf_counter()
+    n = _updates(z, coef, lags, ring, scratch, pred.refit_every)
+    kernel_us = (time.perf_counter() - t0) / n * 1e6
+    t0 = time.perf_counter()
+    for s in z[600:]:
+        pred.update(s)
+    method_us = (time.perf_counter() - t0) / (z.size - 600) * 1e6
+    print(f"predictor update (AR({pred.order}), refit every {pred.refit_every}): compiled kernel "
+          f"{kernel_us:.3f} us/sample, ARPredictor.update {method_us:.2f} us/sample")
+
+
+if __name__ == "__main__":
+    main()
