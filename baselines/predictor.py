@@ -31,7 +31,8 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["ARPredictor", "ar_fit_nb", "ar_refit_nb", "ar_update_nb", "ar_forecast_nb", "forecast_errors"]
+__all__ = ["ARPredictor", "ar_fit_nb", "ar_refit_nb", "ar_update_nb", "ar_forecast_nb", "forecast_errors",
+           "householder_lstsq_nb", "predicted_preview"]
 
 #: Default model order and sample time: AR(12) at 20 Hz (0.6 s of lags).
 DEFAULT_ORDER = 12
@@ -301,3 +302,69 @@ def forecast_errors(z: np.ndarray, dt_s: float, fit_samples: int, horizons_s: tu
                 cnt[i] += 1
     sig = float(np.sqrt(np.mean(z[fit_samples:] ** 2)))
     return {h: float(np.sqrt(sq[i] / cnt[i]) / sig) for i, h in enumerate(horizons_s)}
+
+
+@numba.njit(cache=True)
+def _preview_rows(z, fit_samples, refit_every, order, window, lead_steps, out):
+    # the forecast for every instant from the samples up to it; before the fit, the present
+    # value (a zero-order hold, the only forecast without a model)
+    n = z.shape[0]
+    coef = np.zeros(order)
+    lags = np.zeros(order)
+    ring = np.zeros(window)
+    scratch = np.zeros(window)
+    work = np.zeros(order)
+    horizon = int(math.ceil(lead_steps[-1] - 1e-9))
+    fc = np.zeros(horizon + 1)
+    for k in range(n):
+        ar_update_nb(coef, lags, ring, k, z[k])
+        count = k + 1
+        if count == fit_samples or (count > fit_samples and refit_every > 0
+                                    and (count - fit_samples) % refit_every == 0):
+            ar_refit_nb(coef, ring, count, order, scratch)
+        if count < fit_samples:
+            for j in range(lead_steps.shape[0]):
+                out[k, j] = z[k]
+            continue
+        fc[0] = z[k]
+        ar_forecast_nb(coef, lags, fc[1:], work)
+        for j in range(lead_steps.shape[0]):
+            s = lead_steps[j]
+            i = min(int(math.floor(s)), horizon - 1)
+            f = s - i
+            out[k, j] = fc[i] + f * (fc[i + 1] - fc[i])
+
+
+def predicted_preview(z: np.ndarray, dt_s: float, lead_s: np.ndarray, fit_s: float = 30.0,
+                      predictor: ARPredictor | None = None) -> np.ndarray:
+    """The predictor's forecast of ``z`` at ``t_k + lead_s`` from the samples up to ``t_k``.
+
+    Parameters
+    ----------
+    z : ndarray, shape (n,)
+        MRU net-heave samples every ``dt_s`` (the env's control instants), m.
+    dt_s : float
+        Their spacing, s; the predictor runs at this rate.
+    lead_s : ndarray, shape (m,)
+        Increasing positive leads, s (the env's ``j preview_dt``); between forecast samples the
+        forecast is interpolated linearly.
+    fit_s : float
+        History before the first fit, s (until then the slots hold the present value).
+    predictor : ARPredictor, optional
+        Order, refit period and window (default ``ARPredictor(dt_s=dt_s)``); it is not modified.
+
+    Returns
+    -------
+    ndarray, shape (n, m)
+        Row ``k``: the causal forecast at instant ``k``.
+    """
+    p = predictor or ARPredictor(dt_s=dt_s)
+    z = np.ascontiguousarray(z, dtype=np.float64).reshape(-1)
+    _check_finite("z", z)
+    lead = np.ascontiguousarray(lead_s, dtype=np.float64).reshape(-1) / dt_s
+    if lead.size == 0 or np.any(lead <= 0) or np.any(np.diff(lead) <= 0):
+        raise ValueError("lead_s must be a non-empty increasing sequence of positive leads")
+    fit_samples = max(int(round(fit_s / dt_s)), p.min_history)
+    out = np.empty((z.size, lead.size))
+    _preview_rows(z, fit_samples, p.refit_every, p.order, max(p.window, fit_samples), lead, out)
+    return out

@@ -85,3 +85,38 @@ def test_bad_input_raises_value_error():
         pred.forecast(0)
     with pytest.raises(ValueError, match="order"):
         ARPredictor(order=0)
+
+
+def test_env_predicted_preview_is_the_causal_forecast():
+    from ahc_env.envs.ahc_env import AHCEnv
+
+    env = AHCEnv(preview="predicted", preview_steps=4, preview_dt=0.5, episode_s=120.0)
+    obs, _ = env.reset(seed=4)
+    ep = env.episode
+    z = ep.mru[:, 0]
+    pred = ARPredictor(dt_s=0.05).fit(z[:600])  # row k uses the samples 0..k
+    np.testing.assert_array_equal(ep.preview[599], pred.forecast(40)[[9, 19, 29, 39]])
+    for k in range(600, 1500):
+        pred.update(z[k])
+        if k in (600, 901, 1499):
+            f = pred.forecast(40)
+            np.testing.assert_array_equal(ep.preview[k], f[[9, 19, 29, 39]])
+    # before the fit the slots hold the present sample; the observation carries the slots
+    np.testing.assert_array_equal(ep.preview[100], np.full(4, z[100]))
+    np.testing.assert_allclose(obs[9:], ep.preview[0].astype(np.float32))
+    for _ in range(3):
+        obs, *_ = env.step(np.zeros(1, dtype=np.float32))
+    np.testing.assert_allclose(obs[9:], ep.preview[3].astype(np.float32))
+    # the forecast is close to the true future once fitted
+    truth = ep.net_heave.evaluate(np.arange(ep.mru.shape[0])[:, None] * 0.05 + np.array([0.5, 1.0, 1.5, 2.0]))
+    assert np.sqrt(np.mean((ep.preview[700:2000] - truth[700:2000]) ** 2)) < 0.01 * np.std(z)
+
+
+def test_env_predicted_preview_bad_input():
+    from ahc_env.envs.config import AHCConfig
+
+    with pytest.raises(ValueError, match="preview_steps >= 1"):
+        AHCConfig.from_kwargs(preview="predicted", preview_steps=0)
+    with pytest.raises(ValueError, match="preview must be one of"):
+        AHCConfig.from_kwargs(preview="oracle", preview_steps=3)
+    assert AHCConfig.from_kwargs(preview_steps=2).preview == "true"

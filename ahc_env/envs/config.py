@@ -22,6 +22,9 @@ RANDOMIZE_KEYS = ("hs_m", "tp_s", "heading_deg", "payload_mass_kg", "setpoint_m"
 NOISY_SIM_DT = 0.01
 #: Step of the wave record the env draws its signals from (the study's 0.1 s).
 RECORD_DT_S = 0.1
+#: What the preview slots hold: the true future net heave, or the causal predictor's forecast of
+#: it from the MRU samples seen so far (baselines.predictor), which keeps an agent causal.
+PREVIEW_SOURCES = ("true", "predicted")
 
 
 def _band(name: str, value: Any, presets: Mapping[str, FlatBand], default_band: FlatBand) -> FlatBand | None:
@@ -59,6 +62,7 @@ class AHCConfig:
     command_penalty: float = 1e-3
     record_s: float = 1000.0
     setpoint_step: tuple[float, float, float] | None = None
+    preview: str = "true"
 
     @classmethod
     def from_kwargs(
@@ -82,6 +86,7 @@ class AHCConfig:
         command_penalty: float = 1e-3,
         record_s: float = 1000.0,
         setpoint_step: tuple[float, float, float] | None = None,
+        preview: str = "true",
     ) -> "AHCConfig":
         """Parse and validate the env's keyword arguments (ValueError names the argument)."""
         sea = sea_state_from(sea_state)
@@ -116,6 +121,11 @@ class AHCConfig:
 
         if int(preview_steps) != preview_steps or preview_steps < 0:
             raise ValueError(f"preview_steps must be a non-negative integer, got {preview_steps!r}")
+        if preview not in PREVIEW_SOURCES:
+            raise ValueError(f"preview must be one of {list(PREVIEW_SOURCES)}, got {preview!r}")
+        if preview == "predicted" and preview_steps == 0:
+            raise ValueError('preview="predicted" needs preview_steps >= 1 (the forecast fills the preview slots)')
+        preview_source = preview
         preview = require_positive("preview_dt", preview_dt, "s")
         if randomize is not None:
             randomize = _validate_randomize(randomize)
@@ -137,7 +147,7 @@ class AHCConfig:
             preview_steps=int(preview_steps), preview_dt=preview, randomize=randomize,
             rope_travel_m=require_positive("rope_travel_m", rope_travel_m, "m"),
             command_penalty=require_in_range("command_penalty", command_penalty, 0.0, 1e3),
-            record_s=record, setpoint_step=setpoint_step,
+            record_s=record, setpoint_step=setpoint_step, preview=preview_source,
         )
 
     @property

@@ -34,7 +34,9 @@ class Episode:
     mru : ndarray, shape (n_steps + 1, 3)
         ``z_winch`` and its first two derivatives at the control instants (m, m/s, m/s^2).
     preview : ndarray, shape (n_steps + 1, preview_steps)
-        ``z_winch`` at ``t + j preview_dt``, ``j = 1..preview_steps``, m.
+        ``z_winch`` at ``t + j preview_dt``, ``j = 1..preview_steps``, m: the true future, or with
+        ``preview="predicted"`` the forecast of :func:`baselines.predictor.predicted_preview`
+        from the MRU samples at the control instants up to ``t``.
     disturbance : ndarray, shape (n_steps, n_sub)
         Acceleration on the rope (m/s^2), held over each plant step.
     noise : ndarray, shape (n_steps * n_sub + 1,)
@@ -78,7 +80,16 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence) -> Episode:
     t = np.arange(config.n_steps + 1) * config.control_dt
     mru = np.stack([z.evaluate(t, order) for order in range(3)], axis=1)
     lead = np.arange(1, config.preview_steps + 1) * config.preview_dt
-    preview = z.evaluate(t[:, None] + lead[None, :]) if config.preview_steps else np.zeros((t.size, 0))
+    if not config.preview_steps:
+        preview = np.zeros((t.size, 0))
+    elif config.preview == "predicted":
+        # Lazy import: baselines imports this module (baselines.base), so a top-level import
+        # would be circular.
+        from baselines.predictor import predicted_preview
+
+        preview = predicted_preview(mru[:, 0], config.control_dt, lead)
+    else:
+        preview = z.evaluate(t[:, None] + lead[None, :])
 
     n_plant = config.n_steps * config.n_sub
     if config.disturbance is None:
