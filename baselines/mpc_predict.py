@@ -2,10 +2,11 @@
 
 The MPC is :mod:`baselines.mpc`'s (condensed QP over the moves, swash end stops and command limit
 as constraints, the dual active-set solver :func:`baselines.mpc.solve_qp_nb`), built on the
-*nominal* winch with the ``mpc-tuned`` weights (``49 e^2 + 1e-3 u^2 + 1e-4 du^2``) over a 3 s
-horizon with 30 free moves (Np 60, Nc 30; ``mpc-tuned``'s Np 80 / Nc 20 holds its last move
-for 3 s, which costs it 0.3 point in rough seas: 99.63 against 99.94 %, seed 7; Np 40 gains
-nothing in rough and loses 3 points on the saturating offset-90, seed 7). What differs is what it knows: the reference it previews is
+*nominal* winch with the ``mpc-tuned`` weights (``49 e^2 + 1e-3 u^2 + 1e-4 du^2``) and 4 s
+horizon, but 40 free moves (Np 80, Nc 40): ``mpc-tuned``'s 20 moves hold the last one for 3 s,
+which costs 0.3 point in rough seas (99.63 against 99.95 %, seed 7); on the saturating beam sea
+(Hs 5 m, Tp 10.5 s, 100 deg, seed 7) Np 80 / Nc 40 scores 82.8 %, Np 60 / Nc 30 81.2 %.
+What differs is what it knows: the reference it previews is
 ``r_j = s - z_hat(t + j Ts)``, the setpoint commanded now and the AR forecast of the net heave
 (:mod:`baselines.predictor`, identified during the run from the MRU samples seen so far), and
 the rope length is the Kalman estimate of :mod:`baselines.lqg`. So it is causal: it anticipates
@@ -25,7 +26,7 @@ from baselines.lqg import LQGConfig, kalman_gain
 from baselines.mpc import TUNED, MPCConfig, condense
 
 #: The MPC of ``mpc-predict``: ``mpc-tuned``'s weights and horizons.
-PREDICT = replace(TUNED, name="mpc-predict", preview=True, Np=60, Nc=30)
+PREDICT = replace(TUNED, name="mpc-predict", preview=True, Np=80, Nc=40)
 
 
 class MPCPredictController(Controller):

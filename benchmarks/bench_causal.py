@@ -6,7 +6,11 @@ after a warm-up run that loads the compiled loops). Goals (the causal-limit issu
 lqg >= 10000x, mpc-predict >= 1000x; a predictor update <= 20 us per sample (the compiled
 kernel as the loops call it, refits included, and the Python method).
 
-Run: ``python benchmarks/bench_causal.py [--sea moderate] [--repeats 3]``.
+``--forecast`` prints instead the README's forecast-accuracy table: the predictor run causally
+over each sea's 1060 s record at 20 Hz (evaluation seed 0; first fit after 30 s, refit every
+60 s on the last 120 s), rms forecast error as % of the signal's rms per horizon.
+
+Run: ``python benchmarks/bench_causal.py [--sea moderate] [--repeats 3] [--forecast]``.
 """
 
 from __future__ import annotations
@@ -19,8 +23,11 @@ import numpy as np
 
 import baselines
 from baselines.base import episode_loop_inputs
-from baselines.predictor import ARPredictor, ar_refit_nb, ar_update_nb
-from eval.scenarios import get_scenario
+from baselines.predictor import ARPredictor, ar_refit_nb, ar_update_nb, forecast_errors
+from eval.scenarios import SEA_STATE_SCENARIOS, get_scenario
+
+#: Horizons of the forecast-accuracy table, s.
+FORECAST_HORIZONS_S = (0.5, 1.0, 2.0, 4.0, 8.0)
 
 
 @numba.njit(cache=True)
@@ -38,7 +45,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--sea", default="moderate")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--forecast", action="store_true", help="print the forecast-accuracy table")
     args = parser.parse_args()
+    if args.forecast:
+        forecast_table()
+        return
     scenario = get_scenario(args.sea)
     config = scenario.config(1000.0)
     episode = scenario.episode(0)
@@ -73,6 +84,18 @@ def main() -> None:
     method_us = (time.perf_counter() - t0) / (z.size - 600) * 1e6
     print(f"predictor update (AR({pred.order}), refit every {pred.refit_every}): compiled kernel "
           f"{kernel_us:.3f} us/sample, ARPredictor.update {method_us:.2f} us/sample")
+
+
+def forecast_table() -> None:
+    """Markdown table of the predictor's rms forecast error (% of the signal's rms)."""
+    print("| sea | " + " | ".join(f"{h:g} s" for h in FORECAST_HORIZONS_S) + " |")
+    print("|---|" + "---:|" * len(FORECAST_HORIZONS_S))
+    for name in SEA_STATE_SCENARIOS:
+        scenario = get_scenario(name)
+        episode = scenario.episode(0)
+        z = episode.net_heave.evaluate(np.arange(0.0, scenario.window()[1], 0.05), 0)
+        err = forecast_errors(z, 0.05, 600, FORECAST_HORIZONS_S)
+        print(f"| {name} | " + " | ".join(f"{100 * err[h]:.2g}" for h in FORECAST_HORIZONS_S) + " |")
 
 
 if __name__ == "__main__":
