@@ -1,4 +1,5 @@
-"""Classical baselines of the study (PD, LQI, MPC, SMC) and the physical-limit oracle.
+"""Classical baselines of the study (PD, LQI, MPC, SMC), the causal controllers that see what the
+agents see (ff-pd, lqg, mpc-predict) and the physical-limit oracle.
 
 ``baselines.make("pd")`` builds one by name (case-insensitive); :data:`NAMES` lists them.
 ``baselines.make("lqi", nominal=WinchParams(...))`` designs it on another nominal model.
@@ -45,6 +46,21 @@ def _mpc(name: str) -> Builder:
     return build
 
 
+def _ff_pd(nominal: WinchParams) -> Controller:
+    from baselines.ff_pd import FFPDController
+    return FFPDController(nominal=nominal)
+
+
+def _lqg(nominal: WinchParams) -> Controller:
+    from baselines.lqg import LQGController
+    return LQGController(nominal=nominal)
+
+
+def _mpc_predict(nominal: WinchParams) -> Controller:
+    from baselines.mpc_predict import MPCPredictController
+    return MPCPredictController(nominal=nominal)
+
+
 def _oracle(nominal: WinchParams) -> Controller:
     # The oracle's class is to know the truth: it reads each run's true plant and has no use
     # for a nominal model.
@@ -62,6 +78,10 @@ _REGISTRY: dict[str, Builder] = {
     "smc-eq37": _smc("smc-eq37", divide_by_ca3b=False),
     "smc-fd": _smc("smc-fd", derivatives="finite-difference"),
     "oracle": _oracle,
+    # causal: the MRU's samples up to now, a predictor identified from them (baselines.predictor)
+    "ff-pd": _ff_pd,
+    "lqg": _lqg,
+    "mpc-predict": _mpc_predict,
 }
 #: Registered controller names.
 NAMES = tuple(_REGISTRY)

@@ -40,7 +40,7 @@ from baselines.base import Controller
 
 #: Env arguments that belong to a policy's interface (what it observes and how it acts); the
 #: scenario sets everything else (sea, winch, noise, disturbance, setpoint).
-INTERFACE_KWARGS = ("control_dt", "preview_steps", "preview_dt", "command_scale", "command_penalty")
+INTERFACE_KWARGS = ("control_dt", "preview_steps", "preview_dt", "preview", "command_scale", "command_penalty")
 #: Width of every batched ``predict`` call: observations are padded to it, so an agent's action
 #: on one scenario never depends on which other scenarios share its batch.
 PREDICT_BATCH = 16
@@ -114,6 +114,10 @@ def interface_kwargs(env_kwargs: dict[str, Any] | None) -> dict[str, Any]:
 
 
 def _preview_s(kwargs: dict[str, Any]) -> float:
+    # A forecast in the preview slots (preview="predicted") is a measurement's companion, not the
+    # true future: such a policy previews nothing.
+    if kwargs.get("preview") == "predicted":
+        return 0.0
     return float(kwargs.get("preview_steps", 0)) * float(kwargs.get("preview_dt", 0.5))
 
 

@@ -126,7 +126,7 @@ def run_controller(policy: PolicyEntry, prepared: Prepared, keep_plot: bool = Tr
 
 def core_signature(config: AHCConfig) -> tuple:
     """What must agree for two episodes to share one :class:`AHCCore`."""
-    return (config.n_steps, config.n_sub, config.preview_steps, config.preview_dt, config.command_scale,
+    return (config.n_steps, config.n_sub, config.preview_steps, config.preview_dt, config.preview, config.command_scale,
             config.rope_travel_m, config.command_penalty, observation_bounds(config).tobytes())
 
 
@@ -165,7 +165,7 @@ def _episode_for(prepared: Prepared, config: AHCConfig) -> Episode:
     """The episode of ``prepared`` as the env with ``config`` (the policy's interface) draws it."""
     base = prepared.scenario.config(prepared.scored_s)
     same = all(getattr(config, f) == getattr(base, f) for f in ("control_dt", "sim_dt", "episode_s", "preview_steps",
-                                                                 "preview_dt", "record_s"))
+                                                                 "preview_dt", "preview", "record_s"))
     if same:  # the interface arguments that differ (command scale, penalty) do not enter the draw
         return prepared.episode
     return draw_episode(config, eval_seed(prepared.seed))

@@ -11,7 +11,8 @@ the truth, and the closed loop simulates it through one helper,
    on) has to read that attribute somewhere else, so this catches future controllers too, with
    whatever compiled loop they bring, without knowing their internals.
 2. **Design artefacts do not move with the truth.** The compiled loops' entry points
-   (:func:`baselines.closed_loop.simulate_law_nb`, :func:`baselines.mpc.simulate_mpc_nb`) are
+   (:func:`baselines.closed_loop.simulate_law_nb`, :func:`baselines.mpc.simulate_mpc_nb`,
+   :func:`baselines.causal_loop.causal_loop`) are
    wrapped to record the arguments they receive. For two runs whose inputs differ ONLY in
    ``plant`` (the paper's winch vs heavier, more viscous, with a tighter swash stop), every
    argument that is a law parameter (gains, SMC rows, QP matrices, limits) must be identical,
@@ -29,6 +30,7 @@ import numpy as np
 import pytest
 
 import baselines
+import baselines.causal_loop
 import baselines.closed_loop
 import baselines.mpc
 from ahc_env.plant import WinchParams
@@ -45,8 +47,10 @@ SIMULATION_ARGS = {
     "simulate_law_nb": {"plant_coef", "rope", "command", "swash"},
     "simulate_mpc_nb": {"plant_coef", "plant_swash_limit", "command", "swash", "rope", "solve_ns",
                         "iters", "status", "n_active", "pred_viol"},
+    "causal_loop": {"plant_coef", "command", "swash", "rope", "solve_ns"},
 }
-MODULES = {"simulate_law_nb": baselines.closed_loop, "simulate_mpc_nb": baselines.mpc}
+MODULES = {"simulate_law_nb": baselines.closed_loop, "simulate_mpc_nb": baselines.mpc,
+           "causal_loop": baselines.causal_loop}
 HELPER_CODE = simulated_plant.__code__
 
 

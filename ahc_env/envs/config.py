@@ -28,6 +28,9 @@ RECORD_DT_S = 0.1
 #: Largest working set one env may need, bytes (estimated up front by :func:`estimated_bytes`):
 #: sizes past it are refused with a ValueError before anything is allocated.
 MEMORY_CAP_BYTES = 4 * 2**30
+#: What the preview slots hold: the true future net heave, or the causal predictor's forecast of
+#: it from the MRU samples seen so far (baselines.predictor), which keeps an agent causal.
+PREVIEW_SOURCES = ("true", "predicted")
 
 
 def _band(name: str, value: Any, presets: Mapping[str, FlatBand], default_band: FlatBand) -> FlatBand | None:
@@ -67,6 +70,7 @@ class AHCConfig:
     setpoint_step: tuple[float, float, float] | None = None
     mru: MRUParams = MRU_PRESETS["ideal"]
     spreading_s: float | None = None
+    preview: str = "true"
 
     @classmethod
     @checked_keywords("AHC-v0")
@@ -93,6 +97,7 @@ class AHCConfig:
         setpoint_step: tuple[float, float, float] | None = None,
         mru: str | Mapping[str, float] | MRUParams | None = "ideal",
         spreading_s: float | None = None,
+        preview: str = "true",
     ) -> "AHCConfig":
         """Parse and validate the env's keyword arguments (ValueError names the argument)."""
         sea = sea_state_from(sea_state)
@@ -132,6 +137,11 @@ class AHCConfig:
             geometry = CraneGeometry(**dict(crane or {}))
 
         preview_steps = require_int("preview_steps", preview_steps, 0)
+        if preview not in PREVIEW_SOURCES:
+            raise ValueError(f"preview must be one of {list(PREVIEW_SOURCES)}, got {preview!r}")
+        if preview == "predicted" and preview_steps == 0:
+            raise ValueError('preview="predicted" needs preview_steps >= 1 (the forecast fills the preview slots)')
+        preview_source = preview
         preview = require_positive("preview_dt", preview_dt, "s")
         if randomize is not None:
             randomize = _validate_randomize(randomize)
@@ -157,7 +167,7 @@ class AHCConfig:
             rope_travel_m=require_positive("rope_travel_m", rope_travel_m, "m"),
             command_penalty=require_in_range("command_penalty", command_penalty, 0.0, 1e3),
             record_s=record, setpoint_step=setpoint_step,
-            mru=sensor, spreading_s=require_spreading(spreading_s),
+            mru=sensor, spreading_s=require_spreading(spreading_s), preview=preview_source,
         )
 
     @property
