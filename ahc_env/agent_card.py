@@ -8,12 +8,21 @@ An agent is ``NAME.zip`` (the SB3 model) beside ``NAME.json``, its card::
     {"algo": "sac", "env_id": "AHC-v0",
      "env_kwargs": {"control_dt": 0.05, "preview_steps": 0, ...},   # what it was trained with
      "knowledge": "causal", "preview_s": 0.0,
-     "obs_normalization": {"mean": [...], "var": [...], "clip": 10.0, "epsilon": 1e-8} | null,
-     "training": {"command": "...", "timesteps": N, "wall_s": S, "seed": S, ...}}
+     "obs_normalization": null, "normalization": "in-policy",
+     "training": {"command": "...", "timesteps": N, "wall_s": S, "seed": S, "sha256": "...",
+                  "obs_stats": {"mean": [...], "var": [...], "clip": 10.0, "epsilon": 1e-8}, ...}}
 
-The observation statistics of SB3's ``VecNormalize`` live in the card, so evaluation (and
-training's own validation) applies exactly the normalisation the agent was trained with, through
-the one :class:`ObsNormalizer`, with no pickle involved.
+A saved agent is self-contained: the observation statistics of SB3's ``VecNormalize`` are baked
+into its policy (:class:`train.policies.SkipMlpExtractor`'s fixed buffers, the numbers of the one
+:class:`ObsNormalizer`), so plain ``PPO.load(zip)`` fed raw ``AHC-v0`` observations acts as the
+leaderboard scores it; the card says so with ``"normalization": "in-policy"`` and keeps the
+statistics in ``training.obs_stats`` for ``ahc-train --resume``. An older card whose
+``obs_normalization`` holds the statistics (a policy without the in-policy normaliser) still
+works: :func:`load_agent` applies them through :class:`ObsNormalizer`.
+
+Zips load through :func:`ahc_env.sb3_zip.load_sb3_zip`: nothing pickled in a zip runs unless the
+caller trusts it (``trust=True``, ``--trust-agent`` on the command lines), and a shipped agent
+whose file no longer matches its card's sha256 is refused unless trusted.
 """
 
 from __future__ import annotations
@@ -29,11 +38,16 @@ from typing import Any
 import numpy as np
 
 from ahc_env.policy import check_knowledge
+from ahc_env.sb3_zip import TRUST_FLAG, load_sb3_zip
 
 #: Algorithms an agent card may name (stable-baselines3 class names, lower case).
 ALGOS = ("ppo", "sac", "td3", "a2c", "ddpg")
 #: Below this variance a component counts as constant in training (see :class:`ObsNormalizer`).
 VAR_FLOOR = 1e-10
+#: The card's ``normalization`` value of an agent whose policy normalises its observations itself.
+IN_POLICY = "in-policy"
+#: Algorithms with a replay buffer: loaded for prediction with a one-slot buffer (not 300k).
+OFF_POLICY = ("sac", "td3", "ddpg")
 
 
 def agents_dir() -> Path:
@@ -149,7 +163,8 @@ class Agent:
     path : Path
         The zip file; ``sha256`` its hash.
     normalizer : ObsNormalizer or None
-        The card's observation statistics.
+        The card's observation statistics, for a policy that does not normalise itself (None
+        for an agent whose card says ``"normalization": "in-policy"``).
     """
 
     name: str
@@ -220,11 +235,28 @@ def _json_default(o: Any) -> Any:
     return repr(o)
 
 
-def load_agent(spec: str | os.PathLike[str], algo: str | None = None) -> Agent:
+def load_agent(spec: str | os.PathLike[str], algo: str | None = None, trust: bool = False) -> Agent:
     """Load a shipped agent by name (``"sac"``), a zip path, or ``"ALGO:PATH.zip"``.
 
     A zip without a card is taken as trained on the default ``AHC-v0`` (causal, no
     normalisation); ``algo`` (or the ``ALGO:`` prefix) names its algorithm then.
+
+    Parameters
+    ----------
+    spec : str or PathLike
+        What to load.
+    algo : str, optional
+        The algorithm of a zip without a card.
+    trust : bool
+        Unpickle the zip's stored objects as SB3 does (only for files you trust); untrusted, the
+        model is rebuilt from their plain-text description (:func:`ahc_env.sb3_zip.load_sb3_zip`)
+        and a shipped agent must match its card's sha256.
+
+    Raises
+    ------
+    ValueError
+        One line: no such agent, a bad card, a shipped zip that does not match its card, or a zip
+        that cannot be loaded without unpickling (untrusted).
     """
     text = os.fspath(spec)
     shipped = shipped_agents()
@@ -241,11 +273,36 @@ def load_agent(spec: str | os.PathLike[str], algo: str | None = None) -> Agent:
     algo = (card.get("algo") or algo or "").lower()
     if not algo:
         raise ValueError(f"agent {path} has no card; name its algorithm as ALGO:{path} (ALGO one of {', '.join(ALGOS)})")
-    model = algo_class(algo).load(path, device="cpu")
+    sha = file_sha256(path)
+    expected = card.get("training", {}).get("sha256") if isinstance(card.get("training"), dict) else None
+    if is_shipped_path(path) and sha != expected and not trust:
+        raise ValueError(f"shipped agent {path} does not match its card (sha256 {sha[:12]}, card {str(expected)[:12]}); "
+                         f"reinstall it, or pass {TRUST_FLAG} if you trust the file")
+    normalizer = ObsNormalizer.from_stats(card.get("obs_normalization"))
+    if normalizer is not None and card.get("normalization") == IN_POLICY:
+        raise ValueError(f"agent card {path.with_suffix('.json')}: obs_normalization must be null when "
+                         f"normalization is {IN_POLICY!r} (it would normalise twice)")
+    extra = {"buffer_size": 1} if algo in OFF_POLICY else {}
+    model = load_sb3_zip(algo_class(algo), path, trust=trust, device="cpu", **extra)
     return Agent(name=card.get("name", path.stem), algo=algo, model=model,
                  knowledge=check_knowledge(card.get("knowledge", "causal"), f"agent {path}"),
-                 env_kwargs=dict(card.get("env_kwargs", {})), path=path, sha256=file_sha256(path), card=card,
-                 normalizer=ObsNormalizer.from_stats(card.get("obs_normalization")))
+                 env_kwargs=dict(card.get("env_kwargs", {})), path=path, sha256=sha, card=card,
+                 normalizer=normalizer)
+
+
+def is_shipped_path(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is one of the shipped agents' zips (by location)."""
+    target = Path(path).resolve()
+    return any(target == p.resolve() for p in shipped_agents().values())
+
+
+def verified_shipped(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is a shipped agent whose file matches its card's sha256 (so its pickled
+    objects are the project's own and it may be loaded fully, e.g. to resume training)."""
+    if not is_shipped_path(path):
+        return False
+    training = read_card(path).get("training", {})
+    return isinstance(training, dict) and training.get("sha256") == file_sha256(path)
 
 
 def space_mismatches(model: Any, observation_space: Any, action_space: Any, who: str = "model") -> list[str]:
@@ -267,6 +324,6 @@ def check_spaces(agent: Agent, observation_space: Any, action_space: Any) -> Non
         raise ValueError(f"agent {agent.name!r} does not fit this env: " + "; ".join(problems))
 
 
-__all__ = ["ALGOS", "VAR_FLOOR", "Agent", "NormalizedModel", "ObsNormalizer", "agents_dir", "algo_class",
-           "check_spaces", "file_sha256", "load_agent", "read_card", "shipped_agents", "space_mismatches",
-           "write_card"]
+__all__ = ["ALGOS", "IN_POLICY", "OFF_POLICY", "VAR_FLOOR", "Agent", "NormalizedModel", "ObsNormalizer",
+           "agents_dir", "algo_class", "check_spaces", "file_sha256", "is_shipped_path", "load_agent", "read_card",
+           "shipped_agents", "space_mismatches", "verified_shipped", "write_card"]

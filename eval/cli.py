@@ -32,10 +32,11 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 import baselines
 from ahc_env.metrics import SCORED_S, WARMUP_S
+from ahc_env.sb3_zip import TRUST_FLAG
 from eval import report
 from eval.db import default_db_path, open_db
 from eval.findings import check_findings
-from eval.policies import default_policy_specs, shipped_agent_names
+from eval.policies import default_policy_specs, resolve_policy, shipped_agent_names
 from eval.reproduce import reproduce
 from eval.scenarios import SCENARIOS, get_scenario
 from eval.suite import SUITE, run_one, run_suite, suite_units
@@ -79,6 +80,11 @@ def _overrides(p: argparse.ArgumentParser) -> None:
     p.add_argument("--payload-mass", type=_positive, help="override the payload mass, kg")
 
 
+def _trust_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(TRUST_FLAG, dest="trust_agent", action="store_true",
+                   help="let agent zips unpickle what they store (runs code in them; only for files you trust)")
+
+
 def _suite_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--db", help="results database (default ./ahc-eval.db or $AHC_EVAL_DB)")
     p.add_argument("--out", default=DEFAULT_OUT, help=f"report and figures folder (default ./{DEFAULT_OUT})")
@@ -90,6 +96,7 @@ def _suite_options(p: argparse.ArgumentParser) -> None:
                    help="processes: 2 runs the oracle in a worker beside the rest (default 2)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures (the report still gets written)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _trust_option(p)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -109,6 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
     _overrides(p_run)
     p_run.add_argument("--db", help="also store the run in this database")
     p_run.add_argument("--format", choices=FORMATS + ("csv",), default="table")
+    _trust_option(p_run)
 
     p_board = sub.add_parser("leaderboard", help="show the stored results")
     p_board.add_argument("--db", help="results database (default ./ahc-eval.db or $AHC_EVAL_DB)")
@@ -164,7 +172,8 @@ def _cmd_run(args: argparse.Namespace) -> None:
     db = None
     if args.db:
         db = open_db(args.db)
-    record = run_one(args.policy, scenario, args.seed, args.duration, _overrides_of(args))
+    record = run_one(resolve_policy(args.policy, trust=args.trust_agent), scenario, args.seed, args.duration,
+                     _overrides_of(args))
     row = record.run_row()
     if db is not None:
         record.suite_id = "run"
@@ -180,7 +189,7 @@ def _cmd_suite(args: argparse.Namespace) -> None:
     t0 = time.perf_counter()
     db_path = Path(args.db) if args.db else default_db_path()
     db = open_db(db_path)
-    specs = args.policies or default_policy_specs()
+    specs = [resolve_policy(s, trust=args.trust_agent) for s in args.policies or default_policy_specs()]
     scenario_names = args.scenarios or list(SUITE)
     err = Console(stderr=True)
     progress_cm, update = _progress(err, suite_units(len(specs), len(scenario_names)), args.quiet)

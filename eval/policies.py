@@ -123,8 +123,8 @@ def _from_controller(ctrl: Controller, spec: str, name: str | None = None, sha: 
                   control_dt=float(ctrl.control_dt), preview_s=float(getattr(ctrl, "preview_s", 0.0)), sha256=sha)
 
 
-def _load_agent(spec: str) -> PolicyEntry:
-    return as_policy(load_agent(spec), spec)
+def _load_agent(spec: str, trust: bool = False) -> PolicyEntry:
+    return as_policy(load_agent(spec, trust=trust), spec)
 
 
 def _source_sha(obj: Any) -> str | None:
@@ -183,21 +183,22 @@ def as_policy(obj: Any, spec: str | None = None, name: str | None = None,
                   batched=is_agent or bool(getattr(obj, "supports_batch", False)))
 
 
-def resolve_policy(spec: str) -> PolicyEntry:
+def resolve_policy(spec: str, trust: bool = False) -> PolicyEntry:
     """The policy ``spec`` names (see the module docstring); ``ValueError`` listing the valid
-    names when it names none."""
+    names when it names none. ``trust`` lets an agent zip unpickle what it stores
+    (:func:`ahc_env.agent_card.load_agent`); untrusted, it runs no code stored in the file."""
     text = str(spec).strip()
     if not text:
         raise ValueError(f"empty policy name; {valid_names_message()}")
     if text.lower() in baselines.NAMES:
         return _from_controller(baselines.make(text), text.lower(), text.lower())
     if text in shipped_agent_names():
-        return _load_agent(text)
+        return _load_agent(text, trust)
     head = text.split(":", 1)[0].lower()
     if (":" in text and head in ALGOS) or text.endswith(".zip"):
         if not os.path.exists(text.split(":", 1)[1] if head in ALGOS and ":" in text else text):
             raise ValueError(f"policy {text!r}: no such agent file")
-        return _load_agent(text)
+        return _load_agent(text, trust)
     if ":" in text:
         return _load_callable(text)
     raise ValueError(f"unknown policy {text!r}; {valid_names_message()}")

@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 
 from ahc_env.agent_card import ALGOS
+from ahc_env.sb3_zip import TRUST_FLAG
 
 #: The shipped agents' folder, which ahc-train never writes (train.ship does).
 SHIPPED_DIR = Path(__file__).resolve().parent / "agents"
@@ -73,6 +74,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs", help="output folder (runs)")
     p.add_argument("--name", default=None, help="agent name (default: the algorithm); --out may not be the shipped folder")
     p.add_argument("--resume", default=None, metavar="CHECKPOINT", help="continue training a saved zip (its card's stats too)")
+    p.add_argument(TRUST_FLAG, dest="trust_agent", action="store_true",
+                   help="let --resume unpickle a checkpoint (runs code stored in it; only for files you trust; "
+                        "a shipped agent matching its card needs no flag)")
     p.add_argument("--tensorboard", default=None, metavar="DIR", help="write TensorBoard logs to DIR")
     p.add_argument("--progress-bar", action="store_true", help="show SB3's progress bar (needs tqdm and rich)")
     p.add_argument("--eval-freq", type=int, default=None, help="validation every N env steps (default: timesteps/20)")
@@ -100,7 +104,8 @@ def main(argv: list[str] | None = None) -> int:
                      out=args.out, name=args.name, resume=args.resume, tensorboard=args.tensorboard,
                      progress_bar=args.progress_bar, eval_freq=args.eval_freq, eval_seeds=args.eval_seeds,
                      eval_scored_s=args.eval_scored_s, verbose=0 if args.quiet else 1,
-                     command=command_line() if argv is None else "ahc-train " + " ".join(argv))
+                     command=command_line() if argv is None else "ahc-train " + " ".join(argv),
+                     trust=args.trust_agent)
     except ValueError as exc:
         print(f"ahc-train: error: {exc}", file=sys.stderr)
         return 2

@@ -1,26 +1,53 @@
-"""A features extractor with a linear skip: ``[obs, MLP(obs)]``.
+"""A features extractor with a linear skip, ``[x, MLP(x)]``, behind a fixed observation normaliser.
 
-With an empty ``net_arch`` for the actor, the action mean is then ``W obs + V MLP(obs)``: a
-learned linear map of the (normalised) observation plus a learned nonlinear correction. Heave
+With an empty ``net_arch`` for the actor, the action mean is then ``W x + V MLP(x)``: a learned
+linear map of the normalised observation ``x`` plus a learned nonlinear correction. Heave
 compensation is close to linear in the measurements (swash ~ rope speed ~ minus the crane-tip
 velocity, led by the swash lag), and an MLP alone learns a linear map only approximately; the
 skip lets the linear part be exact. Nothing physical is built in: all weights are learned.
+
+The normaliser makes a saved zip self-contained: ``x = clip((obs - mean) / scale, -clip, clip)``
+with ``mean``, ``scale`` and ``clip`` fixed buffers (saved in ``policy.pth``, never trained),
+computed in float64 and rounded to float32 exactly as :class:`ahc_env.agent_card.ObsNormalizer`
+does, so ``PPO.load(zip)`` fed raw ``AHC-v0`` observations acts bit for bit as the agent card's
+normaliser would. They are the identity while training (``VecNormalize`` normalises then) and
+hold the ``VecNormalize`` statistics in a saved agent (:func:`baked_normalization`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
 import gymnasium as gym
+import numpy as np
 import torch as th
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
+#: Buffer names of the normaliser (``policy.pth`` keys end with them).
+NORM_BUFFERS = ("obs_mean", "obs_scale", "obs_clip")
+
 
 class SkipMlpExtractor(BaseFeaturesExtractor):
-    """``features = [obs, MLP(obs)]`` with ``MLP`` of ``hidden`` units per layer (tanh)."""
+    """``features = [x, MLP(x)]``, ``x`` the normalised observation, ``MLP`` of ``hidden`` units
+    per layer (tanh).
+
+    Parameters
+    ----------
+    observation_space : gymnasium.spaces.Box
+        A flat Box (its length sizes the normaliser's buffers).
+    hidden : tuple of int
+        Widths of the MLP's layers.
+    """
 
     def __init__(self, observation_space: gym.spaces.Box, hidden: tuple[int, ...] = (64, 64)) -> None:
-        n_in = int(observation_space.shape[0])
+        n_in = int(np.prod(observation_space.shape))
         super().__init__(observation_space, n_in + (hidden[-1] if hidden else 0))
+        self.register_buffer("obs_mean", th.zeros(n_in, dtype=th.float64))
+        self.register_buffer("obs_scale", th.ones(n_in, dtype=th.float64))
+        self.register_buffer("obs_clip", th.tensor(np.inf, dtype=th.float64))
         layers: list[nn.Module] = []
         last = n_in
         for width in hidden:
@@ -28,6 +55,71 @@ class SkipMlpExtractor(BaseFeaturesExtractor):
             last = width
         self.mlp = nn.Sequential(*layers)
 
-    def forward(self, observations: th.Tensor) -> th.Tensor:
+    def normalize(self, observations: th.Tensor) -> th.Tensor:
+        """``clip((obs - mean) / scale)`` in float64, returned as float32 (the identity by default)."""
         flat = observations.flatten(1)
-        return th.cat([flat, self.mlp(flat)], dim=1)
+        x = (flat.double() - self.obs_mean) / self.obs_scale
+        return th.clamp(x, min=-self.obs_clip, max=self.obs_clip).to(th.float32)
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        x = self.normalize(observations)
+        return th.cat([x, self.mlp(x)], dim=1)
+
+    def set_normalization(self, mean: Any, scale: Any, clip: float) -> None:
+        """Set the fixed normaliser (``mean``/``scale`` of the observation's length)."""
+        for name, value in (("obs_mean", mean), ("obs_scale", scale)):
+            arr = np.asarray(value, dtype=np.float64)
+            if arr.shape != tuple(self.obs_mean.shape):
+                raise ValueError(f"{name} must have shape {tuple(self.obs_mean.shape)}, got {arr.shape}")
+            getattr(self, name).copy_(th.from_numpy(arr))
+        self.obs_clip.fill_(float(clip))
+
+    def is_identity(self) -> bool:
+        return bool(th.all(self.obs_mean == 0) and th.all(self.obs_scale == 1) and th.isinf(self.obs_clip))
+
+    def _load_from_state_dict(self, state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys,
+                              error_msgs) -> None:
+        # A zip saved before the normaliser existed has no buffers: it loads as the identity
+        # (its card still holds the statistics, which the loader then applies).
+        for name in NORM_BUFFERS:
+            state_dict.setdefault(prefix + name, getattr(self, name).clone())
+        super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys,
+                                      error_msgs)
+
+
+def normalizing_extractors(policy: nn.Module) -> list[SkipMlpExtractor]:
+    """Every :class:`SkipMlpExtractor` of an SB3 policy (actor, critic, their targets)."""
+    return [m for m in policy.modules() if isinstance(m, SkipMlpExtractor)]
+
+
+def set_policy_normalization(policy: nn.Module, normalizer: Any | None) -> None:
+    """Put ``normalizer`` (an :class:`~ahc_env.agent_card.ObsNormalizer`, or None for the
+    identity) into every extractor of ``policy``; ValueError if the policy has none to hold it."""
+    extractors = normalizing_extractors(policy)
+    if not extractors:
+        raise ValueError(f"{type(policy).__name__} has no SkipMlpExtractor to hold the observation normaliser")
+    n = int(extractors[0].obs_mean.shape[0])
+    for ex in extractors:
+        if normalizer is None:
+            ex.set_normalization(np.zeros(n), np.ones(n), np.inf)
+        else:
+            ex.set_normalization(normalizer.mean, normalizer.scale, normalizer.clip)
+
+
+@contextmanager
+def baked_normalization(model: Any, normalizer: Any | None) -> Iterator[bool]:
+    """Within the block, ``model``'s policy normalises raw observations with ``normalizer``
+    (then back to the identity, as training with ``VecNormalize`` needs). Yields whether the
+    policy holds it (False: no :class:`SkipMlpExtractor`, nothing changed)."""
+    if normalizer is None or not normalizing_extractors(model.policy):
+        yield False
+        return
+    set_policy_normalization(model.policy, normalizer)
+    try:
+        yield True
+    finally:
+        set_policy_normalization(model.policy, None)
+
+
+__all__ = ["NORM_BUFFERS", "SkipMlpExtractor", "baked_normalization", "normalizing_extractors",
+           "set_policy_normalization"]

@@ -33,8 +33,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import FloatSchedule, set_random_seed
 from stable_baselines3.common.vec_env import VecNormalize
 
-from ahc_env.agent_card import (ALGOS, NormalizedModel, ObsNormalizer, algo_class, file_sha256, space_mismatches,
-                                write_card as write_card_file)
+from ahc_env.agent_card import (ALGOS, IN_POLICY, NormalizedModel, ObsNormalizer, algo_class, file_sha256,
+                                space_mismatches, verified_shipped, write_card as write_card_file)
+from ahc_env.sb3_zip import TRUST_FLAG
 from ahc_env.envs.ahc_env import episode_seed
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.episode import draw_episode
@@ -44,6 +45,7 @@ from eval.metrics import run_metrics
 from eval.policies import as_policy
 from eval.runners import drive
 from train.config import ENV_ID, TrainConfig, load_hyperparams, parse_entry
+from train.policies import baked_normalization, normalizing_extractors, set_policy_normalization
 from train.wrappers import VEC_EQUIVALENTS
 
 #: Env arguments that define the agent's interface to the plant: the leaderboard must build
@@ -124,15 +126,21 @@ def validate(model: Any, stats: dict[str, Any] | None, interface: dict[str, Any]
 
 
 def write_card(zip_path: Path, algo: str, name: str, stats: dict[str, Any] | None, train_env_kwargs: dict[str, Any],
-               training: dict[str, Any]) -> dict[str, Any]:
-    """Write the card of ``zip_path`` (:mod:`ahc_env.agent_card`'s format) and return it."""
+               training: dict[str, Any], in_policy: bool = False) -> dict[str, Any]:
+    """Write the card of ``zip_path`` (:mod:`ahc_env.agent_card`'s format) and return it.
+
+    ``in_policy``: the zip's policy holds ``stats`` itself (the card's ``obs_normalization`` is
+    then null and the statistics are kept in ``training.obs_stats`` for a resumed run).
+    """
     interface = interface_kwargs(train_env_kwargs)
     card = {
         "name": name, "algo": algo, "env_id": ENV_ID, "env_kwargs": interface,
         "knowledge": "preview" if interface["preview_steps"] > 0 else "causal",
         "preview_s": interface["preview_steps"] * interface["preview_dt"],
-        "obs_normalization": stats,
-        "training": {**training, "env_kwargs": train_env_kwargs, "sha256": file_sha256(zip_path)},
+        "obs_normalization": None if in_policy else stats,
+        **({"normalization": IN_POLICY} if in_policy else {}),
+        "training": {**training, "env_kwargs": train_env_kwargs, "sha256": file_sha256(zip_path),
+                     **({"obs_stats": stats} if in_policy else {})},
     }
     write_card_file(zip_path, card)
     return card
@@ -140,12 +148,26 @@ def write_card(zip_path: Path, algo: str, name: str, stats: dict[str, Any] | Non
 
 def save_agent(model, env, path: str | os.PathLike[str], algo: str, train_env_kwargs: dict[str, Any],
                training: dict[str, Any]) -> Path:
-    """Write ``path`` (.zip) and its card ``.json`` beside it."""
+    """Write ``path`` (.zip) and its card ``.json`` beside it.
+
+    The ``VecNormalize`` statistics go into the saved policy when it can hold them
+    (:func:`train.policies.baked_normalization`: the zip alone then takes raw observations);
+    the live model keeps normalising nothing itself, as training goes on through ``VecNormalize``.
+    """
     path = Path(path).with_suffix(".zip")
     path.parent.mkdir(parents=True, exist_ok=True)
-    model.save(path)
-    write_card(path, algo, path.stem, obs_stats(env), train_env_kwargs, training)
+    stats = obs_stats(env)
+    with baked_normalization(model, ObsNormalizer.from_stats(stats)) as in_policy:
+        model.save(path)
+    write_card(path, algo, path.stem, stats, train_env_kwargs, training, in_policy)
     return path
+
+
+def card_obs_stats(card: dict[str, Any]) -> dict[str, Any] | None:
+    """The ``VecNormalize`` statistics a card records (in-policy agents keep them in ``training``)."""
+    if card.get("normalization") == IN_POLICY:
+        return card.get("training", {}).get("obs_stats")
+    return card.get("obs_normalization")
 
 
 class ValidationCallback(BaseCallback):
@@ -212,14 +234,20 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
           n_envs: int | None = None, out: str | os.PathLike[str] = "runs", name: str | None = None,
           resume: str | os.PathLike[str] | None = None, tensorboard: str | None = None, progress_bar: bool = False,
           eval_freq: int | None = None, eval_seeds: int = 2, eval_scored_s: float = 100.0,
-          overrides: dict[str, Any] | None = None, verbose: int = 1, command: str | None = None) -> Path:
+          overrides: dict[str, Any] | None = None, verbose: int = 1, command: str | None = None,
+          trust: bool = False) -> Path:
     """Train ``algo`` on AHC-v0 and save ``OUT/NAME.zip`` + card; return the zip path.
 
     ``overrides`` replace hyperparameters of the config entry (same keys as the YAML).
+    ``resume`` loads the whole checkpoint (its pickled objects included), so it needs ``trust``
+    unless the checkpoint is a shipped agent that matches its card's sha256.
     """
     algo = str(algo).lower()
     if algo not in ALGOS:
         raise ValueError(f"unknown algorithm {algo!r}; valid: {', '.join(ALGOS)}")
+    if resume is not None and not trust and not verified_shipped(resume):
+        raise ValueError(f"--resume {os.fspath(resume)}: resuming loads the whole checkpoint, which runs code stored "
+                         f"in it; pass {TRUST_FLAG} only if you trust the file")
     if tensorboard:
         if importlib.util.find_spec("tensorboard") is None:
             raise ValueError("--tensorboard needs the tensorboard package (pip install tensorboard)")
@@ -246,14 +274,19 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
         card_path = Path(resume).with_suffix(".json")
         if card_path.exists():
             card = json.loads(card_path.read_text())
-            stats = card.get("obs_normalization")
+            stats = card_obs_stats(card)
             vn = find_vecnormalize(env)
             if stats and vn is not None:
                 vn.obs_rms.mean = np.asarray(stats["mean"])
                 vn.obs_rms.var = np.asarray(stats["var"])
                 vn.obs_rms.count = float(stats.get("count", 1e4))
+                if card.get("normalization") == IN_POLICY:
+                    set_policy_normalization(model.policy, None)  # VecNormalize normalises now, not twice
             training["wall_s_before"] = float(card.get("training", {}).get("wall_s", 0.0))
             training["resumed_from"] = {"path": str(resume), "timesteps": card.get("training", {}).get("timesteps")}
+        if find_vecnormalize(env) is not None and any(not ex.is_identity() for ex in normalizing_extractors(model.policy)):
+            raise ValueError(f"checkpoint {resume} normalises inside its policy but has no card with the statistics "
+                             f"beside it; VecNormalize would normalise a second time")
         remaining = max(total - model.num_timesteps, 0)
         reset = False
     else:
