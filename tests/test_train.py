@@ -53,15 +53,19 @@ def test_cli_trains_a_loadable_agent(algo, tmp_path):
     assert card["algo"] == algo and card["env_id"] == "AHC-v0" and card["knowledge"] == "causal"
     assert card["env_kwargs"]["control_dt"] == 0.05 and "randomize" in card["training"]["env_kwargs"]
     assert card["training"]["timesteps"] >= 300 and card["training"]["seed"] == 3
-    assert len(card["obs_normalization"]["mean"]) == 9
+    # The statistics are inside the policy; the card keeps them for a resumed run.
+    assert card["obs_normalization"] is None and card["normalization"] == "in-policy"
+    assert len(card["training"]["obs_stats"]["mean"]) == 9
     assert (tmp_path / f"{algo}_curve.csv").read_text().startswith("timesteps,wall_s,slight,moderate,rough,mean")
     assert (tmp_path / f"{algo}_curve.png").exists() and (tmp_path / f"{algo}_best.zip").exists()
     agent = load_agent(zip_path)
     action, _ = agent.predict(np.zeros(9, dtype=np.float32))
     assert action.shape == (1,) and np.all(np.abs(action) <= 1)
-    # Resume continues from the checkpoint's step count.
-    rc = main(["--algo", algo, "--config", str(conf), "--timesteps", "400", "--out", str(tmp_path / "r"),
-               "--resume", str(zip_path), "--eval-seeds", "1", "--eval-scored-s", "5", "--quiet"])
+    # Resume continues from the checkpoint's step count (a run's own zip: trusted explicitly).
+    resume = ["--algo", algo, "--config", str(conf), "--timesteps", "400", "--out", str(tmp_path / "r"),
+              "--resume", str(zip_path), "--eval-seeds", "1", "--eval-scored-s", "5", "--quiet"]
+    assert main(resume) == 2  # without --trust-agent it unpickles nothing
+    rc = main(resume + ["--trust-agent"])
     assert rc == 0
     resumed = json.loads((tmp_path / "r" / f"{algo}.json").read_text())
     assert resumed["training"]["timesteps"] >= 400 and resumed["training"]["resumed_from"]["timesteps"] >= 300
@@ -190,6 +194,37 @@ def test_rl_zoo3_trains_on_ahc(algo, tmp_path):
     proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert list(tmp_path.rglob("AHC-v0.zip")), proc.stdout[-2000:]
+
+
+@pytest.mark.skipif(importlib.util.find_spec("rl_zoo3") is None,
+                    reason="rl_zoo3 is not installed (pip install rl_zoo3) - the outside-client smoke test needs it")
+@pytest.mark.parametrize("name", SHIPPED)
+def test_rl_zoo3_enjoy_runs_a_shipped_agent(name, tmp_path):
+    import gymnasium as gym
+    import stable_baselines3 as sb3
+
+    from train.ship import ZOO_EXP_ID, write_zoo_layout
+
+    write_zoo_layout(name, tmp_path / "zoo")
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    cmd = [sys.executable, "-m", "rl_zoo3.enjoy", "--algo", name, "--env", "AHC-v0", "--gym-packages", "ahc_env",
+           "-f", str(tmp_path / "zoo"), "--exp-id", str(ZOO_EXP_ID), "-n", "250", "--no-render", "--deterministic",
+           "--device", "cpu", "--seed", "0", "--env-kwargs", "episode_s:10.0"]
+    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("Episode Reward:")]
+    assert lines, proc.stdout[-2000:]
+    # The zoo's episode (its env seeded 0, the card's interface, no vecnormalize.pkl) is the one
+    # plain SB3 gets from the shipped zip on raw observations.
+    card = json.loads(shipped_agents()[name].with_suffix(".json").read_text())
+    model = getattr(sb3, name.upper()).load(shipped_agents()[name], device="cpu")
+    ahc = gym.make("AHC-v0", **card["env_kwargs"], episode_s=10.0)
+    obs, _ = ahc.reset(seed=0)
+    total, done = np.float32(0.0), False
+    while not done:
+        obs, reward, terminated, truncated, _ = ahc.step(model.predict(obs, deterministic=True)[0])
+        total, done = total + np.float32(reward), terminated or truncated
+    assert float(lines[0].split(":")[1]) == pytest.approx(float(total), abs=0.006)
 
 
 def test_the_one_normaliser_floors_constant_components_and_names_bad_stats():
