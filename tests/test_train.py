@@ -138,7 +138,7 @@ def test_checkpoint_with_other_spaces_is_refused(tmp_path):
     other = SAC("MlpPolicy", gym.make("AHC-v0", preview_steps=3), learning_starts=10, buffer_size=100, device="cpu")
     other.save(tmp_path / "preview.zip")
     with pytest.raises(ValueError, match=r"observation shape \(12,\) \(checkpoint\) vs \(9,\)"):
-        train("sac", timesteps=10, out=tmp_path / "o", resume=tmp_path / "preview.zip", verbose=0)
+        train("sac", timesteps=10, out=tmp_path / "o", resume=tmp_path / "preview.zip", verbose=0, trust=True)
     with pytest.raises(ValueError, match="observation"):
         check_model_spaces(other, gym.make("AHC-v0").observation_space, other.action_space, "x")
 

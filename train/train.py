@@ -35,12 +35,12 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from ahc_env.agent_card import (ALGOS, IN_POLICY, NormalizedModel, ObsNormalizer, algo_class, file_sha256,
                                 space_mismatches, verified_shipped, write_card as write_card_file)
-from ahc_env.sb3_zip import TRUST_FLAG
 from ahc_env.envs.ahc_env import episode_seed
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.episode import draw_episode
 from ahc_env.envs.sb3 import make_sb3_vec_env
 from ahc_env.metrics import WARMUP_S, score_window
+from ahc_env.sb3_zip import TRUST_FLAG
 from eval.metrics import run_metrics
 from eval.policies import as_policy
 from eval.runners import drive
