@@ -178,3 +178,58 @@ def test_resuming_a_shipped_agent_needs_no_flag_and_normalises_once(tmp_path):
     resumed = load_agent(out / "ppo.zip")
     obs = np.random.default_rng(1).normal(size=(64, 9)).astype(np.float32)
     np.testing.assert_allclose(resumed.predict(obs)[0], load_agent("ppo").predict(obs)[0], atol=2e-3)
+
+
+def _strip_normaliser(src: Path, dst: Path) -> Path:
+    """``src`` as a zip saved before the normaliser existed: no ``obs_*`` buffers in policy.pth."""
+    import io
+
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for member in zin.namelist():
+            blob = zin.read(member)
+            if member == "policy.pth":
+                state = torch.load(io.BytesIO(blob), weights_only=True)
+                buf = io.BytesIO()
+                torch.save({k: v for k, v in state.items() if not k.rsplit(".", 1)[-1].startswith("obs_")}, buf)
+                blob = buf.getvalue()
+            zout.writestr(member, blob)
+    return dst
+
+
+def test_a_zip_from_before_the_normaliser_loads_with_its_cards_statistics(tmp_path):
+    from stable_baselines3 import PPO
+
+    old = _strip_normaliser(shipped_agents()["ppo"], tmp_path / "old.zip")
+    model = PPO.load(old, device="cpu")
+    assert all(ex.is_identity() for ex in normalizing_extractors(model.policy))
+    card = {**_card("ppo"), "obs_normalization": card_obs_stats(_card("ppo"))}
+    card.pop("normalization")
+    old.with_suffix(".json").write_text(json.dumps(card))
+    agent = load_agent(old)
+    assert agent.normalizer is not None
+    obs = (np.random.default_rng(3).normal(size=(200, 9)) * 2).astype(np.float32)
+    assert np.array_equal(agent.predict(obs)[0], load_agent("ppo").predict(obs)[0])
+    # Both the policy's normaliser and the card's would normalise twice: refused, naming why.
+    card["normalization"] = IN_POLICY
+    old.with_suffix(".json").write_text(json.dumps(card))
+    with pytest.raises(ValueError, match="normalise twice"):
+        load_agent(old)
+
+
+def test_ship_bakes_an_old_cards_statistics_into_the_policy(tmp_path):
+    from train.ship import ship
+
+    run = tmp_path / "run"
+    run.mkdir()
+    old = _strip_normaliser(shipped_agents()["ppo"], run / "ppo_best.zip")
+    card = {**_card("ppo"), "obs_normalization": card_obs_stats(_card("ppo"))}
+    card.pop("normalization")
+    old.with_suffix(".json").write_text(json.dumps(card))
+    out = ship(old, "ppo2", dest=tmp_path / "agents")
+    shipped = json.loads(out.with_suffix(".json").read_text())
+    assert shipped["obs_normalization"] is None and shipped["normalization"] == IN_POLICY
+    assert shipped["training"]["obs_stats"] == card["obs_normalization"]
+    assert shipped["training"]["sha256"] == agent_card.file_sha256(out)
+    obs = (np.random.default_rng(4).normal(size=(200, 9)) * 2).astype(np.float32)
+    plain = sb3.PPO.load(out, device="cpu")
+    assert np.array_equal(plain.predict(obs, deterministic=True)[0], load_agent("ppo").predict(obs)[0])
