@@ -20,7 +20,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import re
+import signal
 import sys
+import tempfile
+import threading
 import time
 from collections.abc import Sequence
 from contextlib import nullcontext
@@ -35,10 +40,12 @@ from ahc_env.metrics import SCORED_S, WARMUP_S
 from eval import report
 from eval.db import default_db_path, open_db
 from eval.findings import check_findings
-from eval.policies import default_policy_specs, shipped_agent_names
+from eval.parallel import terminate_all
+from eval.policies import PolicyEntry, check_policy_spaces, default_policy_specs, resolve_policy, shipped_agent_names
 from eval.reproduce import reproduce
+from eval.runners import check_suite_memory
 from eval.scenarios import SCENARIOS, get_scenario
-from eval.suite import SUITE, run_one, run_suite, suite_units
+from eval.suite import SUITE, resolve_scenarios, run_one, run_suite, suite_units
 
 FORMATS = ("table", "json", "markdown")
 BOARD_FORMATS = ("table", "json", "csv", "markdown")
@@ -69,27 +76,36 @@ def _names(text: str) -> list[str]:
     return [t.strip() for t in text.split(",") if t.strip()]
 
 
-def _overrides(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--seed", type=_seed, default=0, help="evaluation seed (default 0)")
-    p.add_argument("--duration", type=_positive, default=SCORED_S,
+def _default(value: Any, sub: bool) -> Any:
+    """A subcommand's copy of a top-level option has no default of its own (``SUPPRESS``), so
+    ``ahc-eval --db X suite`` keeps X instead of the subcommand's default silently replacing it."""
+    return argparse.SUPPRESS if sub else value
+
+
+def _overrides(p: argparse.ArgumentParser, sub: bool = False) -> None:
+    p.add_argument("--seed", type=_seed, default=_default(0, sub), help="evaluation seed (default 0)")
+    p.add_argument("--duration", type=_positive, default=_default(SCORED_S, sub),
                    help=f"scored seconds after the {WARMUP_S:g} s start-up ({SCORED_S:g})")
-    p.add_argument("--hs", type=_positive, help="override the significant wave height, m")
-    p.add_argument("--tp", type=_positive, help="override the peak period, s")
-    p.add_argument("--heading", type=float, help="override the wave heading, deg (180 = head seas)")
-    p.add_argument("--payload-mass", type=_positive, help="override the payload mass, kg")
+    p.add_argument("--hs", type=_positive, default=_default(None, sub), help="override the significant wave height, m")
+    p.add_argument("--tp", type=_positive, default=_default(None, sub), help="override the peak period, s")
+    p.add_argument("--heading", type=float, default=_default(None, sub),
+                   help="override the wave heading, deg (180 = head seas)")
+    p.add_argument("--payload-mass", type=_positive, default=_default(None, sub), help="override the payload mass, kg")
 
 
-def _suite_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--db", help="results database (default ./ahc-eval.db or $AHC_EVAL_DB)")
-    p.add_argument("--out", default=DEFAULT_OUT, help=f"report and figures folder (default ./{DEFAULT_OUT})")
-    p.add_argument("--policies", type=_names,
+def _suite_options(p: argparse.ArgumentParser, sub: bool = False) -> None:
+    p.add_argument("--db", default=_default(None, sub), help="results database (default ./ahc-eval.db or $AHC_EVAL_DB)")
+    p.add_argument("--out", default=_default(DEFAULT_OUT, sub), help=f"report and figures folder (default ./{DEFAULT_OUT})")
+    p.add_argument("--policies", type=_names, default=_default(None, sub),
                    help="comma-separated policy specs (default: every baseline, the oracle and the shipped agents)")
-    p.add_argument("--scenarios", type=_names, help="comma-separated scenario names (default: all)")
-    _overrides(p)
-    p.add_argument("--jobs", type=int, choices=(1, 2), default=2,
+    p.add_argument("--scenarios", type=_names, default=_default(None, sub),
+                   help="comma-separated scenario names (default: all)")
+    _overrides(p, sub)
+    p.add_argument("--jobs", type=int, choices=(1, 2), default=_default(2, sub),
                    help="processes: 2 runs the oracle in a worker beside the rest (default 2)")
-    p.add_argument("--no-plots", action="store_true", help="skip the figures (the report still gets written)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--no-plots", action="store_true", default=_default(False, sub),
+                   help="skip the figures (the report still gets written)")
+    p.add_argument("--quiet", action="store_true", default=_default(False, sub), help="no progress bar")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -100,18 +116,18 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command")
 
     p_suite = sub.add_parser("suite", help="run the suite (what ahc-eval does with no command)")
-    _suite_options(p_suite)
+    _suite_options(p_suite, sub=True)
 
     p_run = sub.add_parser("run", help="score one policy on one scenario")
     p_run.add_argument("--policy", required=True,
                        help=f"{', '.join(baselines.NAMES)}, a shipped agent, ALGO:PATH.zip or module:callable")
     p_run.add_argument("--scenario", required=True, help=f"one of: {', '.join(SCENARIOS)}")
-    _overrides(p_run)
-    p_run.add_argument("--db", help="also store the run in this database")
+    _overrides(p_run, sub=True)
+    p_run.add_argument("--db", default=argparse.SUPPRESS, help="also store the run in this database")
     p_run.add_argument("--format", choices=FORMATS + ("csv",), default="table")
 
     p_board = sub.add_parser("leaderboard", help="show the stored results")
-    p_board.add_argument("--db", help="results database (default ./ahc-eval.db or $AHC_EVAL_DB)")
+    p_board.add_argument("--db", default=argparse.SUPPRESS, help="results database (default ./ahc-eval.db or $AHC_EVAL_DB)")
     p_board.add_argument("--format", choices=BOARD_FORMATS, default="table")
     p_board.add_argument("--view", choices=("ranking", "runs"),
                          help="ranking (one row per policy) or runs (one row per run); default: ranking for "
@@ -159,12 +175,48 @@ def _overrides_of(args: argparse.Namespace) -> dict[str, Any]:
     return {"hs": args.hs, "tp": args.tp, "heading": args.heading, "payload_mass": args.payload_mass}
 
 
+def check_out_dir(out: str | os.PathLike[str]) -> Path:
+    """``--out`` as a folder that exists or can be made, and can be written: checked before any
+    run, so that a suite's report is never lost to a bad path after the work is done."""
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"--out {os.fspath(path)!r} is a file, not a folder; give a folder for the report")
+    probe = path
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ValueError(f"--out {os.fspath(path)!r}: {os.fspath(probe)!r} is a file, not a folder")
+    try:  # os.access says yes to root on a read-only mount: try it
+        fd, name = tempfile.mkstemp(prefix=".ahc-eval-probe-", dir=probe)
+        os.close(fd)
+        os.unlink(name)
+    except OSError as exc:
+        raise ValueError(f"--out {os.fspath(path)!r}: cannot write in {os.fspath(probe)!r} ({exc.strerror})") from None
+    return path
+
+
+def _resolve_all(specs: Sequence[str], scenarios: Sequence[Any], duration_s: float) -> list[PolicyEntry]:
+    """Every policy resolved and fitted to every scenario, and the signals' memory checked,
+    before any database is touched or any run starts."""
+    twice = sorted({s for s in specs if list(specs).count(s) > 1})
+    if twice:
+        raise ValueError(f"--policies: given twice: {', '.join(twice)}")
+    policies = [resolve_policy(s) for s in specs]
+    for sc in scenarios:
+        sc.config(duration_s)  # the env's own checks (its memory cap) on this duration
+        for p in policies:
+            check_policy_spaces(p, sc)
+    check_suite_memory(len(scenarios), duration_s, any(not p.is_controller for p in policies))
+    return policies
+
+
 def _cmd_run(args: argparse.Namespace) -> None:
     scenario = get_scenario(args.scenario, **_overrides_of(args))
+    (policy,) = _resolve_all([args.policy], [scenario], args.duration)
     db = None
     if args.db:
         db = open_db(args.db)
-    record = run_one(args.policy, scenario, args.seed, args.duration, _overrides_of(args))
+    record = run_one(policy, scenario, args.seed, args.duration, _overrides_of(args))
     row = record.run_row()
     if db is not None:
         record.suite_id = "run"
@@ -179,18 +231,21 @@ def _cmd_run(args: argparse.Namespace) -> None:
 def _cmd_suite(args: argparse.Namespace) -> None:
     t0 = time.perf_counter()
     db_path = Path(args.db) if args.db else default_db_path()
-    db = open_db(db_path)
     specs = args.policies or default_policy_specs()
     scenario_names = args.scenarios or list(SUITE)
+    # everything the suite needs is checked before the database is created or any run starts
+    out = check_out_dir(args.out)
+    scenarios = resolve_scenarios(scenario_names, **{k: v for k, v in _overrides_of(args).items() if v is not None})
+    policies = _resolve_all(specs, scenarios, args.duration)
+    db = open_db(db_path)
     err = Console(stderr=True)
     progress_cm, update = _progress(err, suite_units(len(specs), len(scenario_names)), args.quiet)
     try:
         with progress_cm:
-            suite = run_suite(specs, scenario_names, args.seed, args.duration, _overrides_of(args), db=db,
+            suite = run_suite(policies, scenario_names, args.seed, args.duration, _overrides_of(args), db=db,
                               progress=update, jobs=args.jobs)
     finally:
         db.close()
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     figures = []
     if not args.no_plots:
@@ -228,7 +283,7 @@ def _progress(console: Any, total: int, quiet: bool) -> tuple[Any, Any]:
 
 def _cmd_leaderboard(args: argparse.Namespace) -> None:
     view = args.view or ("ranking" if args.format in ("table", "markdown") else "runs")
-    with open_db(args.db, create=False) as db:
+    with open_db(args.db, create=False, readonly=True) as db:
         rows = db.rows(latest=not args.all, policy=args.policy, knowledge=args.knowledge,
                        scenario=args.scenario if view == "runs" else None, duration_s=args.duration)
     if view == "runs":
@@ -262,9 +317,24 @@ def _cmd_list() -> None:
     print("or any ALGO:PATH.zip (SB3 zip + card) or module:callable returning an object with predict")
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the main thread is so that cleanup runs as for Ctrl-C."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
+def one_line(text: str) -> str:
+    """An error message on one line (a wrapped library message keeps its words, not its breaks)."""
+    return re.sub(r"\s*\n\s*", " ", str(text)).strip()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     try:
         if args.command == "run":
             _cmd_run(args)
@@ -290,11 +360,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:  # no command, or "suite": the main job
             _cmd_suite(args)
     except ValueError as exc:
-        print(f"ahc-eval: error: {exc}", file=sys.stderr)
+        print(f"ahc-eval: error: {one_line(exc)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("ahc-eval: interrupted; every finished run is stored, no partial row is", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        print(f"ahc-eval: {'terminated' if isinstance(exc, Terminated) else 'interrupted'}; every finished run is "
+              "stored, no partial row is", file=sys.stderr)
+        return 143 if isinstance(exc, Terminated) else 130
+    finally:
+        terminate_all()  # no worker process outlives this command, however it ends
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
     return 0
 
 

@@ -82,8 +82,10 @@ _SCHEMA = [
     + ", psd_omega BLOB, psd_density BLOB)",
     "CREATE INDEX runs_by_key ON runs (policy, scenario, seed, duration_s)",
 ]
-#: Rows that count as the same result: the latest of them is the one the leaderboard shows.
-RESULT_KEY = ("policy", "scenario", "scenario_version", "scenario_overrides", "seed", "duration_s")
+#: Rows that count as the same result: the latest of them is the one the leaderboard shows. A
+#: policy is its name and its content (``agent_sha256``): a retrained agent under an old name
+#: does not hide the old one's rows, nor take them over (:func:`eval.report.with_identities`).
+RESULT_KEY = ("policy", "agent_sha256", "scenario", "scenario_version", "scenario_overrides", "seed", "duration_s")
 
 
 class DatabaseError(ValueError):
@@ -166,7 +168,7 @@ class ResultsDB:
         """Stored runs as plain dicts (no PSD), oldest first.
 
         ``latest`` keeps, of rows with the same :data:`RESULT_KEY`, only the newest: rerunning
-        a policy (a retrained agent, a new package version) replaces its earlier result.
+        a policy (same name and content, a new package version) replaces its earlier result.
         """
         where, params = [], []
         for column, values in (("policy", policy), ("scenario", scenario), ("knowledge", knowledge)):

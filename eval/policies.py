@@ -20,10 +20,14 @@ whole record).
 
 from __future__ import annotations
 
+import base64
 import hashlib
 import importlib
 import inspect
+import json
+import math
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,7 +36,7 @@ import numpy as np
 from gymnasium import spaces
 
 import baselines
-from ahc_env.agent_card import ALGOS, Agent, check_spaces, load_agent, shipped_agents
+from ahc_env.agent_card import ALGOS, Agent, check_spaces, file_sha256, load_agent, read_card, shipped_agents
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import observation_bounds
 from ahc_env.policy import check_knowledge
@@ -110,6 +114,9 @@ def valid_names_message() -> str:
 
 def interface_kwargs(env_kwargs: dict[str, Any] | None) -> dict[str, Any]:
     """The interface part of an agent's training ``env_kwargs`` (the rest is the scenario's)."""
+    if env_kwargs is not None and not isinstance(env_kwargs, dict):
+        raise ValueError(f"env_kwargs must be a mapping of AHC-v0 arguments, got {type(env_kwargs).__name__} "
+                         f"{env_kwargs!r}")
     return {k: v for k, v in (env_kwargs or {}).items() if k in INTERFACE_KWARGS}
 
 
@@ -123,8 +130,88 @@ def _from_controller(ctrl: Controller, spec: str, name: str | None = None, sha: 
                   control_dt=float(ctrl.control_dt), preview_s=float(getattr(ctrl, "preview_s", 0.0)), sha256=sha)
 
 
+#: The algorithms whose zips store a policy of each SB3 policy module (PPO and A2C share one).
+POLICY_MODULE_ALGOS = {"stable_baselines3.common.policies": ("ppo", "a2c"), "stable_baselines3.sac.policies": ("sac",),
+                       "stable_baselines3.td3.policies": ("td3", "ddpg")}
+
+
+def zip_policy_module(path: str | os.PathLike[str]) -> str | None:
+    """The module of the policy class an SB3 zip stores (read from its ``data`` JSON: the
+    ``__module__`` SB3 writes beside the pickle, else the module name inside the pickle's bytes,
+    which is read as text, never unpickled); ``None`` when it does not say."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            desc = json.loads(zf.read("data")).get("policy_class")
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise ValueError(f"agent {os.fspath(path)}: not a readable SB3 zip ({type(exc).__name__}: {exc})") from None
+    if not isinstance(desc, dict):
+        return None
+    blob = desc.get(":serialized:")
+    if isinstance(blob, str):  # the defining module (``__module__`` can be a base class's)
+        try:
+            raw = base64.b64decode(blob)
+        except ValueError:
+            raw = b""
+        for module in POLICY_MODULE_ALGOS:
+            if module.encode() in raw:
+                return module
+    module = desc.get("__module__")
+    return module if isinstance(module, str) else None
+
+
+def check_card(path: Path) -> None:
+    """``ValueError`` (one line) for a card or zip that would load wrongly: the card's (or the
+    ``ALGO:`` prefix's) algorithm not the zip's, ``obs_normalization`` variances negative or
+    not finite (they would be taken as unit scale silently)."""
+    card = read_card(path)
+    stats = card.get("obs_normalization")
+    if stats:
+        if not isinstance(stats, dict) or "var" not in stats:
+            raise ValueError(f"agent card {path.with_suffix('.json')}: obs_normalization must be a mapping with "
+                             "'mean' and 'var'")
+        try:
+            var = np.asarray(stats["var"], dtype=np.float64)
+            mean = np.asarray(stats.get("mean", 0.0), dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"agent card {path.with_suffix('.json')}: obs_normalization mean and var must be "
+                             "lists of numbers") from None
+        if not (np.all(np.isfinite(var)) and np.all(var >= 0)):
+            bad = [i for i, v in enumerate(np.atleast_1d(var)) if not (math.isfinite(v) and v >= 0)]
+            raise ValueError(f"agent card {path.with_suffix('.json')}: obs_normalization var must be finite and "
+                             f">= 0, got {np.atleast_1d(var)[bad].tolist()} at index {bad}")
+        if not np.all(np.isfinite(mean)):
+            raise ValueError(f"agent card {path.with_suffix('.json')}: obs_normalization mean must be finite")
+
+
+def _check_algo(path: Path, algo: str) -> None:
+    module = zip_policy_module(path)
+    fits = POLICY_MODULE_ALGOS.get(module or "")
+    if fits is not None and algo not in fits:
+        raise ValueError(f"agent {path}: the zip holds a {'/'.join(a.upper() for a in fits)} policy ({module}), "
+                         f"not {algo.upper()} as {'its card' if read_card(path).get('algo') else 'the spec'} says")
+
+
 def _load_agent(spec: str) -> PolicyEntry:
-    return as_policy(load_agent(spec), spec)
+    text = str(spec)
+    shipped = shipped_agents()
+    head, _, rest = text.partition(":")
+    path = shipped.get(text) or Path(rest if rest and head.lower() in ALGOS else text)
+    if path.exists():
+        check_card(path)
+        card_algo = read_card(path).get("algo")
+        if card_algo and rest and head.lower() in ALGOS and head.lower() != str(card_algo).lower():
+            raise ValueError(f"policy {text!r}: the spec says {head.upper()} but the card "
+                             f"{path.with_suffix('.json')} says {str(card_algo).upper()}")
+        algo = str(card_algo or (head if rest else "")).lower()
+        if algo:
+            _check_algo(path, algo)
+    try:
+        agent = load_agent(text)
+    except ValueError:
+        raise
+    except Exception as exc:  # a damaged zip fails deep inside SB3/torch: one line naming it
+        raise ValueError(f"policy {text!r}: cannot load the agent ({type(exc).__name__}: {exc})") from None
+    return as_policy(agent, text)
 
 
 def _source_sha(obj: Any) -> str | None:
@@ -192,15 +279,47 @@ def resolve_policy(spec: str) -> PolicyEntry:
     if text.lower() in baselines.NAMES:
         return _from_controller(baselines.make(text), text.lower(), text.lower())
     if text in shipped_agent_names():
-        return _load_agent(text)
+        return with_identity(_load_agent(text))
     head = text.split(":", 1)[0].lower()
     if (":" in text and head in ALGOS) or text.endswith(".zip"):
         if not os.path.exists(text.split(":", 1)[1] if head in ALGOS and ":" in text else text):
             raise ValueError(f"policy {text!r}: no such agent file")
-        return _load_agent(text)
+        return with_identity(_load_agent(text))
     if ":" in text:
-        return _load_callable(text)
+        return with_identity(_load_callable(text))
     raise ValueError(f"unknown policy {text!r}; {valid_names_message()}")
+
+
+def reserved_names() -> dict[str, str | None]:
+    """Leaderboard names that belong to one content: each baseline (``None``: the package's own
+    code) and each shipped agent (the sha256 of its zip)."""
+    names: dict[str, str | None] = {n: None for n in baselines.NAMES}
+    for n, path in shipped_agents().items():
+        names.setdefault(n, file_sha256(path))
+    return names
+
+
+def with_identity(entry: PolicyEntry) -> PolicyEntry:
+    """``entry`` under a leaderboard name that no other content holds.
+
+    A name that a baseline or a shipped agent holds (:func:`reserved_names`) stays with that
+    content: any other policy calling itself so (a run of ``ahc-train`` named ``ppo``, a user's
+    callable named ``pd``) is listed as ``NAME@SHA8``, the first 8 hex digits of its sha256,
+    and refused when it has no hash to tell it apart.
+    """
+    reserved = reserved_names()
+    key = entry.name.lower() if entry.name.lower() in baselines.NAMES else entry.name
+    if key not in reserved:
+        return entry
+    owner = reserved[key]
+    if owner is not None and entry.sha256 == owner:
+        return entry  # the shipped agent itself, named by path
+    if not entry.sha256:
+        raise ValueError(f"policy {entry.spec!r} calls itself {entry.name!r}, the name of "
+                         f"{'a baseline' if owner is None else 'a shipped agent'}, and has no file hash to tell "
+                         "it apart; give it another name")
+    entry.name = f"{entry.name}@{entry.sha256[:8]}"
+    return entry
 
 
 def env_spaces(policy: PolicyEntry, scenario: Any) -> tuple[Any, Any]:

@@ -79,13 +79,32 @@ def per_scenario(rows: Sequence[dict[str, Any]], key: str = "heave_compensation_
     return {p: {s: sum(v) / len(v) for s, v in d.items()} for p, d in acc.items()}
 
 
+def with_identities(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """``rows`` with each policy named by its identity: a name stored with more than one
+    ``agent_sha256`` (a retrained agent, or another policy that took a baseline's or a shipped
+    agent's name before names were checked) becomes ``NAME@SHA8`` for each hash (plain ``NAME``
+    for no hash), so rows of different content are never averaged together or shown under
+    one name."""
+    hashes: dict[str, set[str | None]] = {}
+    for r in rows:
+        hashes.setdefault(r["policy"], set()).add(r.get("agent_sha256"))
+    out = []
+    for r in rows:
+        sha = r.get("agent_sha256")
+        if len(hashes[r["policy"]]) > 1 and sha:
+            r = {**r, "policy": f"{r['policy']}@{sha[:8]}"}
+        out.append(r)
+    return out
+
+
 def ranking(rows: Sequence[dict[str, Any]], scenarios: Sequence[str] = COMPOSITE_SCENARIOS,
             duration_s: float | None = None, overrides: bool = False) -> list[dict[str, Any]]:
-    """The leaderboard: one row per policy with its composite score, ranked within its class.
+    """The leaderboard: one row per policy identity (name and content, see
+    :func:`with_identities`) with its composite score, ranked within its class.
 
     ``overrides`` counts rows run with condition overrides too (a suite run with ``--hs``...).
     """
-    std, duration_s = standard_rows(rows, duration_s, overrides)
+    std, duration_s = standard_rows(with_identities(rows), duration_s, overrides)
     table = per_scenario(std)
     meta: dict[str, dict[str, Any]] = {}
     for r in std:
@@ -143,7 +162,7 @@ def headline(rank_rows: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]]
                   and r["policy"] not in baselines.NAMES), None)
     mpc = next((r for r in rank_rows if r["complete"] and r["policy"] == "mpc"), None)
     if agent and mpc and rows is not None:
-        table = per_scenario(standard_rows(rows, agent.get("duration_s"), overrides)[0])
+        table = per_scenario(standard_rows(with_identities(rows), agent.get("duration_s"), overrides)[0])
         a, m = table.get(agent["policy"], {}), table.get("mpc", {})
         common = [sc for sc in a if sc in m]
         wins = sum(a[sc] > m[sc] for sc in common)

@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
@@ -27,7 +28,7 @@ from ahc_env.envs.ahc_env import check_action
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import AHCCore, observation_bounds
 from ahc_env.envs.episode import Episode, draw_episode
-from ahc_env.metrics import Score
+from ahc_env.metrics import WARMUP_S, Score
 from baselines.base import LoopHistory, LoopInputs
 from eval.metrics import PlotData, run_metrics
 from eval.policies import PREDICT_BATCH, PolicyEntry, check_policy_spaces
@@ -186,7 +187,6 @@ def drive(policy: PolicyEntry, config: AHCConfig, episodes: Sequence[Episode],
     n, n_sub = config.n_steps, config.n_sub
     size = n * n_sub + 1
     rope, swash, command = np.empty((m, size)), np.empty((m, size)), np.empty((m, size))
-    obj = policy.obj
     t0 = time.perf_counter()
     if policy.batched:
         width = max(PREDICT_BATCH, m)
@@ -194,13 +194,10 @@ def drive(policy: PolicyEntry, config: AHCConfig, episodes: Sequence[Episode],
         state, starts = None, np.ones(width, dtype=bool)
         for k in range(n):
             buf[:m] = core.obs
-            action, state = obj.predict(buf, state=state, episode_start=starts, deterministic=True)
+            action, state = _predict(policy, buf, state, starts)
             starts = np.zeros(width, dtype=bool)
-            a = np.asarray(action, dtype=np.float64)
-            if a.shape not in ((width, 1), (width,)):
-                raise ValueError(f"policy {policy.name!r} returned actions of shape {a.shape} for a batch of "
-                                 f"{width} observations; expected ({width}, 1)")
-            core.step(check_action(a.reshape(width)[:m], ((m,),)))
+            a = _checked(policy, action, ((width, 1), (width,)))
+            core.step(a[:m])
             block = slice(k * n_sub, (k + 1) * n_sub)
             rope[:, block], swash[:, block], command[:, block] = np.moveaxis(core.substeps, 2, 0)
     else:
@@ -209,9 +206,8 @@ def drive(policy: PolicyEntry, config: AHCConfig, episodes: Sequence[Episode],
         actions = np.empty(m)
         for k in range(n):
             for i in range(m):
-                action, states[i] = obj.predict(core.obs[i].copy(), state=states[i], episode_start=start,
-                                                deterministic=True)
-                actions[i] = check_action(np.asarray(action, dtype=np.float64).reshape(-1), ((1,),))[0]
+                action, states[i] = _predict(policy, core.obs[i].copy(), states[i], start)
+                actions[i] = _checked(policy, action, ((1,), (), (1, 1)))[0]
             start = np.zeros(1, dtype=bool)
             core.step(actions)
             block = slice(k * n_sub, (k + 1) * n_sub)
@@ -228,4 +224,61 @@ def drive(policy: PolicyEntry, config: AHCConfig, episodes: Sequence[Episode],
     return out, wall
 
 
-__all__ = ["Prepared", "RunRecord", "core_signature", "drive", "record_run", "run_controller", "run_learned"]
+def _predict(policy: PolicyEntry, obs: np.ndarray, state: Any, starts: np.ndarray) -> tuple[Any, Any]:
+    """``policy.obj.predict``; a policy that raises is a bad input named in one line, not a traceback."""
+    try:
+        out = policy.obj.predict(obs, state=state, episode_start=starts, deterministic=True)
+    except Exception as exc:  # the user's code: any exception it raises is reported, not ours
+        raise ValueError(f"policy {policy.name!r}: predict raised {type(exc).__name__}: {exc}") from None
+    if not (isinstance(out, tuple) and len(out) == 2):
+        raise ValueError(f"policy {policy.name!r}: predict must return (action, state), got {type(out).__name__}")
+    return out
+
+
+def _checked(policy: PolicyEntry, action: Any, shapes: tuple[tuple[int, ...], ...]) -> np.ndarray:
+    """:func:`~ahc_env.envs.ahc_env.check_action` on the raw action (text such as ``"0.5"`` is refused,
+    not converted), the error naming the policy."""
+    try:
+        return check_action(action, shapes)
+    except ValueError as exc:
+        raise ValueError(f"policy {policy.name!r} returned a bad action: {exc}") from None
+
+
+#: Bytes the suite holds per scenario per 1 ms plant sample (its prepared loop inputs, the
+#: reference and the net-heave record) and, for the learned policies' batched runs, per scenario
+#: per sample again (their episodes and histories), with a fixed part for one run's temporaries
+#: and the imports: rounded up from tracemalloc peaks of ``run_suite`` (tests check the bound).
+PREPARED_BYTES_PER_SAMPLE = 128
+LEARNED_BYTES_PER_SAMPLE = 256
+FIXED_BYTES = 64 * 2**20
+
+
+def estimated_suite_bytes(n_scenarios: int, scored_s: float, learned: bool, sim_dt_s: float = 1e-3,
+                          warmup_s: float = WARMUP_S) -> int:
+    """Upper estimate of the memory a suite of ``n_scenarios`` scored over ``scored_s`` seconds
+    (after the ``warmup_s`` start-up) needs for its 1 ms signals, bytes; ``learned``: some
+    policy runs through the env core."""
+    n = (float(warmup_s) + float(scored_s)) / float(sim_dt_s) + 1.0
+    per = PREPARED_BYTES_PER_SAMPLE + (LEARNED_BYTES_PER_SAMPLE if learned else 0)
+    return int(min(n * (n_scenarios + 1) * per + FIXED_BYTES, 2.0**62))
+
+
+def physical_memory_bytes() -> int | None:
+    """This machine's RAM, bytes (``None`` where the platform does not say)."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def check_suite_memory(n_scenarios: int, scored_s: float, learned: bool) -> None:
+    """``ValueError`` with the figures when the suite's signals cannot fit this machine's memory."""
+    need, have = estimated_suite_bytes(n_scenarios, scored_s, learned), physical_memory_bytes()
+    if have is not None and need > have:
+        raise ValueError(f"--duration {scored_s:g} s on {n_scenarios} scenario(s) needs about {need / 2**30:.3g} GiB "
+                         f"for the 1 ms signals, more than this machine's {have / 2**30:.3g} GiB of memory; "
+                         "give a shorter --duration or fewer --scenarios")
+
+
+__all__ = ["Prepared", "RunRecord", "check_suite_memory", "core_signature", "drive", "estimated_suite_bytes",
+           "physical_memory_bytes", "record_run", "run_controller", "run_learned"]
