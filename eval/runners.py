@@ -249,7 +249,7 @@ def _checked(policy: PolicyEntry, action: Any, shapes: tuple[tuple[int, ...], ..
 #: per sample again (their episodes and histories), with a fixed part for one run's temporaries
 #: and the imports: rounded up from tracemalloc peaks of ``run_suite`` (tests check the bound).
 PREPARED_BYTES_PER_SAMPLE = 128
-LEARNED_BYTES_PER_SAMPLE = 256
+LEARNED_BYTES_PER_SAMPLE = 128
 FIXED_BYTES = 64 * 2**20
 
 

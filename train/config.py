@@ -4,11 +4,14 @@
 env_kwargs, env_wrapper, <algorithm arguments>...}``, exactly as ``rl_zoo3.train -conf`` reads
 it. :func:`load_hyperparams` parses one entry the way the zoo does (schedules ``lin_X``,
 ``policy_kwargs`` strings, ``normalize`` as bool, string or mapping) and rejects any key that is
-neither a zoo key nor an argument of the algorithm, naming it.
+neither a zoo key nor an argument of the algorithm, naming it. Unlike the zoo, which ``eval``s
+the ``policy_kwargs``/``normalize`` strings, it runs no code from them: see :func:`_eval_python`.
 """
 
 from __future__ import annotations
 
+import ast
+import importlib
 import inspect
 import math
 import numbers
@@ -69,13 +72,88 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     return data
 
 
+#: Classes a ``policy_kwargs`` / ``normalize`` string may name, by module: the project's own
+#: extractors (written as rl-baselines3-zoo reads them, ``__import__('train.policies',
+#: fromlist=['X']).X``, or bare ``X``) and torch's activations (``nn.X``).
+PYTHON_REGISTRY = {
+    "train.policies": ("SkipMlpExtractor",),
+    "torch.nn": ("ReLU", "Tanh", "ELU", "LeakyReLU", "GELU", "SiLU", "Sigmoid", "Softplus", "SELU", "Mish",
+                 "Identity"),
+}
+#: Callables a string may call: plain containers only.
+PYTHON_CALLS = {"dict": dict, "list": list, "tuple": tuple}
+
+
+def _registered(module: str, name: str, text: str, key: str, source: str) -> Any:
+    if name not in PYTHON_REGISTRY.get(module, ()):
+        allowed = "; ".join(f"{m}: {', '.join(n)}" for m, n in PYTHON_REGISTRY.items())
+        raise ValueError(f"{source}: {key} {text!r} names {module}.{name}, which is not in ahc-train's registry "
+                         f"({allowed})")
+    return getattr(importlib.import_module(module), name)
+
+
 def _eval_python(text: str, key: str, source: str) -> Any:
-    import torch.nn as nn
+    """A ``policy_kwargs`` / ``normalize`` string as a value, evaluated without ``eval``.
+
+    rl-baselines3-zoo ``eval``s these strings as Python: a hyperparameter file is code to it.
+    ahc-train reads the same files but walks the expression itself and allows only literals,
+    ``dict``/``list``/``tuple`` calls and the classes of :data:`PYTHON_REGISTRY` (``nn.X``,
+    ``__import__('train.policies', fromlist=[...]).X`` or bare ``X``); anything else (another
+    ``__import__``, an attribute, any other call) is refused naming it, and nothing is run.
+    """
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except SyntaxError as exc:
+        raise ValueError(f"{source}: {key} {text!r} is not a valid expression: {exc.msg}") from None
+
+    def refuse(node: ast.AST, what: str) -> ValueError:
+        return ValueError(f"{source}: {key} {text!r}: {what} ({ast.unparse(node)!r}) is not allowed; a "
+                          "hyperparameter string holds literals, dict/list/tuple and the registry's classes "
+                          "(train.config.PYTHON_REGISTRY)")
+
+    def value(node: ast.AST) -> Any:
+        if isinstance(node, ast.Constant):
+            return node.value
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
+            inner = value(node.operand)
+            if isinstance(inner, (int, float)) and not isinstance(inner, bool):
+                return -inner if isinstance(node.op, ast.USub) else inner
+            raise refuse(node, "a sign on a non-number")
+        if isinstance(node, (ast.Tuple, ast.List)):
+            items = [value(e) for e in node.elts]
+            return tuple(items) if isinstance(node, ast.Tuple) else items
+        if isinstance(node, ast.Dict):
+            if any(k is None for k in node.keys):
+                raise refuse(node, "** in a dict")
+            return {value(k): value(v) for k, v in zip(node.keys, node.values)}
+        if isinstance(node, ast.Name):
+            for module, names in PYTHON_REGISTRY.items():
+                if module != "torch.nn" and node.id in names:
+                    return _registered(module, node.id, text, key, source)
+            raise refuse(node, f"the name {node.id!r}")
+        if isinstance(node, ast.Attribute):
+            base = node.value
+            if isinstance(base, ast.Name) and base.id == "nn":
+                return _registered("torch.nn", node.attr, text, key, source)
+            if (isinstance(base, ast.Call) and isinstance(base.func, ast.Name) and base.func.id == "__import__"
+                    and len(base.args) == 1 and isinstance(base.args[0], ast.Constant)
+                    and isinstance(base.args[0].value, str) and all(k.arg == "fromlist" for k in base.keywords)):
+                return _registered(base.args[0].value, node.attr, text, key, source)
+            raise refuse(node, "the attribute")
+        if isinstance(node, ast.Call):
+            if not (isinstance(node.func, ast.Name) and node.func.id in PYTHON_CALLS):
+                raise refuse(node, "the call")
+            if any(k.arg is None for k in node.keywords):
+                raise refuse(node, "** in a call")
+            return PYTHON_CALLS[node.func.id](*[value(a) for a in node.args],
+                                              **{k.arg: value(k.value) for k in node.keywords})
+        raise refuse(node, f"a {type(node).__name__}")
 
     try:
-        return eval(text, {"__builtins__": {"__import__": __import__}},
-                    {"dict": dict, "list": list, "tuple": tuple, "nn": nn, "True": True, "False": False, "None": None})
-    except Exception as exc:
+        return value(tree.body)
+    except ValueError:
+        raise
+    except (TypeError, ImportError, AttributeError) as exc:
         raise ValueError(f"{source}: {key} {text!r} is not a valid expression: {exc}") from None
 
 
