@@ -12,7 +12,15 @@ Commands::
     ahc-eval reproduce [--histories NPZ] [--duration 1000] [--format table|json|markdown]
 
 A policy SPEC is a baseline name, a shipped agent name, ``ALGO:PATH.zip`` or ``module:callable``.
-The database defaults to ``./ahc-eval.db`` (or ``$AHC_EVAL_DB``).
+The database defaults to ``./ahc-eval.db`` (or ``$AHC_EVAL_DB``). Options given before the
+command (``ahc-eval --db X suite``) count as if given after it.
+
+Every argument is checked before any database is touched or any run starts: each policy is
+resolved and fitted to each scenario, the memory of the 1 ms signals estimated, ``--out``
+tried for writing. Exit status: 0 done; 2 bad input, in one line naming it (an argument, a
+policy that cannot be loaded, and also a policy whose ``predict`` raises or returns a bad
+action mid-run: the policy is the user's input, not our failure; runs finished before it stay
+stored); 130 on SIGINT, 143 on SIGTERM (the worker process is ended, finished rows stay).
 """
 
 from __future__ import annotations
@@ -95,7 +103,8 @@ def _overrides(p: argparse.ArgumentParser, sub: bool = False) -> None:
 
 def _suite_options(p: argparse.ArgumentParser, sub: bool = False) -> None:
     p.add_argument("--db", default=_default(None, sub), help="results database (default ./ahc-eval.db or $AHC_EVAL_DB)")
-    p.add_argument("--out", default=_default(DEFAULT_OUT, sub), help=f"report and figures folder (default ./{DEFAULT_OUT})")
+    p.add_argument("--out", default=_default(DEFAULT_OUT, sub),
+                   help=f"report and figures folder (default ./{DEFAULT_OUT})")
     p.add_argument("--policies", type=_names, default=_default(None, sub),
                    help="comma-separated policy specs (default: every baseline, the oracle and the shipped agents)")
     p.add_argument("--scenarios", type=_names, default=_default(None, sub),

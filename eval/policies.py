@@ -13,6 +13,11 @@ A policy spec is one of
   ``supports_batch = True`` (its ``predict`` takes a batch of observations). A callable that
   returns a :class:`baselines.base.Controller` runs the compiled closed loop instead.
 
+A policy is its name and its content: a name a baseline or a shipped agent holds is kept for
+that content, and any other policy calling itself so (an ``ahc-train`` run whose card says
+``ppo``, a callable named ``pd``) is listed as ``NAME@SHA8`` (:func:`with_identity`). An agent's
+card is checked before its zip is loaded (:func:`check_card`; the algorithm against the zip's).
+
 Every policy has a knowledge class: ``causal`` (measurements up to now), ``preview`` (the future
 reference over ``preview_s``; a real vessel needs a motion predictor for it) or ``oracle`` (the
 whole record).

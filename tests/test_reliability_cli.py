@@ -18,7 +18,6 @@ import types
 import zipfile
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import eval.cli as cli
@@ -347,8 +346,10 @@ def test_an_algorithm_that_is_not_the_zips_is_one_line(tmp_path, capsys):
 
 @pytest.mark.parametrize("card, match", [
     ({"env_kwargs": [0.05, 0]}, "env_kwargs must be a mapping"),
-    ({"obs_normalization": {"mean": [0.0] * 9, "var": [1.0] * 8 + [-1.0]}}, r"var must be finite and >= 0, got \[-1.0\] at index \[8\]"),
-    ({"obs_normalization": {"mean": [0.0] * 9, "var": [float("nan")] + [1.0] * 8}}, r"var must be finite and >= 0, got \[nan\] at index \[0\]"),
+    ({"obs_normalization": {"mean": [0.0] * 9, "var": [1.0] * 8 + [-1.0]}},
+     r"var must be finite and >= 0, got \[-1.0\] at index \[8\]"),
+    ({"obs_normalization": {"mean": [0.0] * 9, "var": [float("nan")] + [1.0] * 8}},
+     r"var must be finite and >= 0, got \[nan\] at index \[0\]"),
 ])
 def test_a_bad_card_is_one_line(card, match, tmp_path, capsys):
     z = _agent_copy(tmp_path, card)
