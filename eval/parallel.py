@@ -76,7 +76,12 @@ class Worker:
 
     @property
     def pid(self) -> int | None:
+        """The worker's process id."""
         return self._proc.pid
+
+    def fileno(self) -> int:
+        """The parent's (reading) end of the result pipe, for ``select``/``poll``."""
+        return self._recv.fileno()
 
     def close(self) -> None:
         """End the worker (SIGTERM, then SIGKILL after :data:`TERMINATE_WAIT_S`) and its pipe."""

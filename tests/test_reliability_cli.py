@@ -222,6 +222,52 @@ def test_killing_ahc_eval_leaves_no_worker(sig, tmp_path):
     con.close()
 
 
+class _Sleepy:
+    """A 'controller' whose run takes 30 s: the worker is busy when it is looked at and ended."""
+
+    def run(self, inputs):
+        time.sleep(30.0)
+
+
+def _pipe_ends(pid: int, inode: int) -> list[int]:
+    """Access modes (0 read, 1 write) of the fds of ``pid`` open on the pipe ``inode``."""
+    modes = []
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            if os.readlink(f"/proc/{pid}/fd/{fd}") != f"pipe:[{inode}]":
+                continue
+            info = Path(f"/proc/{pid}/fdinfo/{fd}").read_text()
+        except OSError:
+            continue
+        flags = int(next(line.split()[1] for line in info.splitlines() if line.startswith("flags:")), 8)
+        modes.append(flags & os.O_ACCMODE)
+    return modes
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_the_worker_holds_only_its_writing_end_and_is_ended_by_close():
+    """With the pipe's reading end only in the parent, a send after the parent's death fails
+    (EPIPE) instead of blocking forever on a full pipe nobody reads."""
+    from eval.parallel import Worker
+    from eval.policies import PolicyEntry
+    from eval.suite import prepare
+
+    entry = PolicyEntry(name="sleepy", spec="sleepy", kind="controller", obj=_Sleepy(), knowledge="oracle",
+                        control_dt=0.05)
+    worker = Worker([entry], prepare([get_scenario("slight")], 0, 5.0), keep_plot=False)
+    try:
+        inode = os.fstat(worker.fileno()).st_ino
+        deadline = time.monotonic() + 10
+        while _pipe_ends(worker.pid, inode) != [os.O_WRONLY] and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert _pipe_ends(worker.pid, inode) == [os.O_WRONLY]
+        assert _alive(worker.pid)
+    finally:
+        t0 = time.monotonic()
+        worker.close()
+    assert not _alive(worker.pid) and time.monotonic() - t0 < 5.0
+
+
 # --------------------------------------------------------------------------- arguments
 
 
