@@ -52,7 +52,7 @@ from eval.parallel import terminate_all
 from eval.policies import PolicyEntry, check_policy_spaces, default_policy_specs, resolve_policy, shipped_agent_names
 from eval.reproduce import reproduce
 from eval.runners import check_suite_memory
-from eval.scenarios import SCENARIOS, get_scenario
+from eval.scenarios import SCENARIOS, SEA_STATE_SCENARIOS, get_scenario
 from eval.suite import SUITE, resolve_scenarios, run_one, run_suite, suite_units
 
 FORMATS = ("table", "json", "markdown")
@@ -345,6 +345,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     try:
+        if args.command in ("reproduce", "findings"):  # the three seas' 1 ms signals at least
+            check_suite_memory(len(SEA_STATE_SCENARIOS), args.duration, learned=False)
         if args.command == "run":
             _cmd_run(args)
         elif args.command == "reproduce":

@@ -332,6 +332,7 @@ def test_a_duration_that_cannot_fit_memory_is_refused_up_front(tmp_path, capsys,
     monkeypatch.setattr("eval.runners.physical_memory_bytes", lambda: 2 * 2**30)
     _fails(["--policies", "pd", "--duration", "10000", "--db", "r.db", "--quiet"], capsys,
            r"--duration 10000 s on 15 scenario\(s\) needs about [0-9.]+ GiB .* 2 GiB")
+    _fails(["reproduce", "--duration", "40000"], capsys, r"--duration 40000 s on 3 scenario\(s\) needs about")
     assert not (tmp_path / "r.db").exists()
 
 
