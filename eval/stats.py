@@ -1,0 +1,125 @@
+"""Statistics over evaluation seeds: interquartile mean and stratified-bootstrap intervals.
+
+RL results vary across seeds, so one figure per policy cannot say whether two policies differ.
+Following Agarwal et al., "Deep RL at the edge of the statistical precipice" (NeurIPS 2021), a
+policy's runs form a score matrix ``(seeds, scenarios)`` and it is summarised by
+
+- the **interquartile mean** (IQM): the mean of the middle 50 % of all its ``seeds x scenarios``
+  scores (``scipy.stats.trim_mean(x, 0.25)``), robust to one catastrophic scenario and more
+  efficient than the median;
+- a **95 % stratified-bootstrap confidence interval** of the IQM: resample the seeds with
+  replacement *within each scenario* (the strata), recompute the IQM, take the 2.5 and 97.5
+  percentiles of ``BOOTSTRAP_REPS`` replicates (percentile method, as ``rliable`` does).
+
+Scores are the heave compensation floored at 0, as the composite is (:mod:`eval.report`).
+The bootstrap draws from its own fixed seed, so the same rows give the same interval bit for
+bit. ``rliable`` itself is not used: its 1.2 release imports ``arch``, which fails under the
+pandas this project installs; the computation is a few lines of numpy.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from scipy.stats import trim_mean
+
+#: Bootstrap replicates of every interval.
+BOOTSTRAP_REPS = 2000
+#: Seed of the bootstrap's own generator (fixed: intervals are reproducible).
+BOOTSTRAP_SEED = 20211207
+#: Two-sided confidence level of the intervals.
+CONFIDENCE = 0.95
+
+
+def iqm(scores: np.ndarray) -> float:
+    """Interquartile mean of all entries of ``scores`` (the mean of the middle 50 %)."""
+    a = np.asarray(scores, dtype=float).ravel()
+    if a.size == 0:
+        raise ValueError("iqm of no scores")
+    return float(trim_mean(a, 0.25))
+
+
+def stratified_bootstrap_ci(matrix: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED,
+                            confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Percentile interval of the IQM of ``matrix`` (shape ``(seeds, scenarios)``).
+
+    Each replicate draws ``seeds`` rows with replacement independently in every column (the
+    scenario is the stratum), so every scenario keeps its weight. With one seed the interval
+    collapses to the point estimate (nothing to resample).
+    """
+    m = np.asarray(matrix, dtype=float)
+    if m.ndim != 2 or m.size == 0:
+        raise ValueError(f"matrix must be (seeds, scenarios) with at least one entry, got shape {m.shape}")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    n_seeds, n_scen = m.shape
+    if n_seeds == 1:
+        point = iqm(m)
+        return point, point
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, n_seeds, size=(reps, n_seeds, n_scen))
+    samples = np.take_along_axis(np.broadcast_to(m, (reps, n_seeds, n_scen)), idx, axis=1)
+    values = trim_mean(samples.reshape(reps, -1), 0.25, axis=1)
+    alpha = 0.5 * (1.0 - confidence)
+    low, high = np.quantile(values, [alpha, 1.0 - alpha])
+    return float(low), float(high)
+
+
+def score_matrix(per_seed: Mapping[str, Mapping[int, float]], scenarios: Sequence[str]) -> np.ndarray | None:
+    """``(seeds, scenarios)`` of scores floored at 0 from ``scenario -> seed -> score``.
+
+    Only seeds present in every scenario count (a stratified bootstrap needs a full matrix);
+    ``None`` if no seed is.
+    """
+    if not scenarios or any(s not in per_seed for s in scenarios):
+        return None
+    common = sorted(set.intersection(*(set(per_seed[s]) for s in scenarios)))
+    if not common:
+        return None
+    return np.array([[max(0.0, float(per_seed[s][k])) for s in scenarios] for k in common])
+
+
+def summarize(matrix: np.ndarray) -> dict[str, float | int]:
+    """Mean, IQM and its 95 % interval of one policy's score matrix (percent), and its seeds."""
+    low, high = stratified_bootstrap_ci(matrix)
+    return {"seeds": int(matrix.shape[0]), "mean_pct": float(np.mean(matrix)), "iqm_pct": iqm(matrix),
+            "ci95_low_pct": low, "ci95_high_pct": high}
+
+
+def intervals_overlap(a: Mapping[str, float], b: Mapping[str, float]) -> bool:
+    """Whether two summaries' 95 % intervals overlap (then the data cannot tell them apart)."""
+    return a["ci95_low_pct"] <= b["ci95_high_pct"] and b["ci95_low_pct"] <= a["ci95_high_pct"]
+
+
+def parse_seeds(text: str) -> list[int]:
+    """Seeds from ``"0-9"``, ``"0,3,7"`` or ``"0-4,10,20-22"`` (inclusive ranges, no repeats).
+
+    Raises ``ValueError`` naming ``--seeds`` and the accepted forms for anything else.
+    """
+    forms = "give non-negative integers and inclusive ranges, e.g. 0-9 or 0,3,7 or 0-4,10"
+    raw = str(text).strip()
+    if not raw:
+        raise ValueError(f"--seeds is empty; {forms}")
+    seeds: list[int] = []
+    for part in raw.split(","):
+        item = part.strip()
+        lo, sep, hi = item.partition("-")
+        try:
+            if sep:
+                a, b = int(lo), int(hi)
+                if b < a:
+                    raise ValueError
+                chunk = list(range(a, b + 1))
+            else:
+                chunk = [int(item)]
+        except ValueError:
+            raise ValueError(f"--seeds: {item!r} is not a seed or range; {forms}") from None
+        seeds.extend(chunk)
+    if len(seeds) > 100_000:
+        raise ValueError(f"--seeds names {len(seeds)} seeds; at most 100000")
+    twice = sorted(s for s, n in Counter(seeds).items() if n > 1)
+    if twice:
+        raise ValueError(f"--seeds names some seeds twice ({', '.join(map(str, twice[:5]))}); {forms}")
+    return seeds

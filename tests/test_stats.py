@@ -1,0 +1,68 @@
+"""Statistics over seeds: IQM, the stratified bootstrap, seed lists."""
+
+import numpy as np
+import pytest
+
+from eval.stats import intervals_overlap, iqm, parse_seeds, score_matrix, stratified_bootstrap_ci, summarize
+
+
+def test_iqm_is_the_mean_of_the_middle_half():
+    # 8 values: the middle 50 % are the 3rd..6th smallest.
+    x = np.array([100.0, -50.0, 3.0, 4.0, 5.0, 6.0, 1.0, 2.0])
+    assert iqm(x) == pytest.approx(np.mean([2.0, 3.0, 4.0, 5.0]))
+
+
+def test_bootstrap_interval_covers_the_true_iqm_at_about_its_level():
+    # Scores of 15 scenarios x 10 seeds drawn from known normals: the population IQM of the pooled
+    # scores is the mean of the per-scenario IQMs only approximately, so compare with a huge sample.
+    rng = np.random.default_rng(1)
+    means = rng.uniform(80, 99, 15)
+    truth = iqm(means + rng.normal(0, 1.5, (200_000, 15)))
+    hits = 0
+    trials = 60
+    for t in range(trials):
+        m = means + rng.normal(0, 1.5, (10, 15))
+        lo, hi = stratified_bootstrap_ci(m, reps=400, seed=t)
+        hits += lo <= truth <= hi
+    assert 0.80 <= hits / trials <= 1.0
+
+
+def test_bootstrap_is_reproducible_and_stratified():
+    m = np.random.default_rng(2).normal(90, 3, (5, 4))
+    assert stratified_bootstrap_ci(m) == stratified_bootstrap_ci(m)
+    # A scenario that is constant across seeds contributes no spread: with every scenario
+    # constant the interval is a point.
+    const = np.tile(np.array([[70.0, 80.0, 90.0, 95.0]]), (6, 1))
+    lo, hi = stratified_bootstrap_ci(const)
+    assert lo == hi == pytest.approx(iqm(const))
+
+
+def test_one_seed_collapses_to_the_point_estimate():
+    m = np.array([[90.0, 95.0, 99.0]])
+    s = summarize(m)
+    assert s["seeds"] == 1 and s["ci95_low_pct"] == s["iqm_pct"] == s["ci95_high_pct"]
+
+
+def test_score_matrix_floors_at_zero_and_keeps_common_seeds():
+    per_seed = {"a": {0: 90.0, 1: -300.0, 2: 80.0}, "b": {0: 50.0, 2: 60.0}}
+    m = score_matrix(per_seed, ["a", "b"])
+    assert m.tolist() == [[90.0, 50.0], [80.0, 60.0]]
+    assert score_matrix(per_seed, ["a", "c"]) is None
+
+
+def test_overlap():
+    a = {"ci95_low_pct": 90.0, "ci95_high_pct": 92.0}
+    assert intervals_overlap(a, {"ci95_low_pct": 91.0, "ci95_high_pct": 95.0})
+    assert not intervals_overlap(a, {"ci95_low_pct": 92.5, "ci95_high_pct": 95.0})
+
+
+@pytest.mark.parametrize("text, seeds", [("0-3", [0, 1, 2, 3]), ("5", [5]), ("0,3,7", [0, 3, 7]),
+                                         (" 0-1 , 9 ", [0, 1, 9])])
+def test_parse_seeds(text, seeds):
+    assert parse_seeds(text) == seeds
+
+
+@pytest.mark.parametrize("text", ["", "a", "3-1", "-1", "1,1", "0-", "1.5", "0-2,2"])
+def test_parse_seeds_refuses_malformed(text):
+    with pytest.raises(ValueError, match="--seeds"):
+        parse_seeds(text)
