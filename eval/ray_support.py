@@ -1,0 +1,56 @@
+"""Ray, the optional executor: a clear error without it, and one way to connect.
+
+``pip install -e ".[ray]"`` installs it. :func:`ray_init` starts a local instance (``address``
+None) or connects to a cluster (``"auto"`` or ``"ray://host:port"``); an address that cannot be
+reached is reported in one line, as a ``ValueError``, before any work starts.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+from typing import Any
+
+#: The extra that installs Ray.
+RAY_EXTRA = 'pip install -e ".[ray]"'
+#: Seconds to wait for a cluster before calling its address unreachable.
+CONNECT_TIMEOUT_S = 20.0
+
+
+def require_ray(who: str) -> None:
+    """``ValueError`` naming the extra when Ray is not installed."""
+    if importlib.util.find_spec("ray") is None:
+        raise ValueError(f"{who} with Ray needs the ray extra: {RAY_EXTRA}")
+
+
+def _check_address(address: str) -> None:
+    if address == "auto" or address.startswith("ray://"):
+        return
+    host, sep, port = address.rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise ValueError(f"--ray-address {address!r} is not auto, ray://host:port or host:port")
+
+
+def ray_init(address: str | None = None, num_cpus: int | None = None) -> Any:
+    """Start or join Ray once per process (a second call reuses the connection)."""
+    require_ray("--executor ray")
+    import ray
+
+    if ray.is_initialized():
+        return ray
+    if address is not None:
+        _check_address(address)
+    # The workers import this project: make them find it the way this process does.
+    env = {"env_vars": {"PYTHONPATH": os.pathsep.join(p for p in (os.environ.get("PYTHONPATH"), os.getcwd()) if p)}}
+    os.environ.setdefault("RAY_ACCEL_ENV_VAR_OVERRIDE_ON_ZERO", "0")
+    kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "runtime_env": env}
+    try:
+        if address is None:
+            ray.init(num_cpus=num_cpus, **kwargs)
+        else:
+            os.environ.setdefault("RAY_gcs_rpc_server_connect_timeout_s", str(int(CONNECT_TIMEOUT_S)))
+            ray.init(address=address, **kwargs)
+    except (ConnectionError, RuntimeError, TimeoutError, ValueError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ValueError(f"--ray-address {address!r}: cannot connect to Ray ({first})") from None
+    return ray
