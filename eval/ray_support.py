@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import socket
 from typing import Any
 
 #: The extra that installs Ray.
 RAY_EXTRA = 'pip install -e ".[ray]"'
 #: Seconds to wait for a cluster before calling its address unreachable.
-CONNECT_TIMEOUT_S = 20.0
+CONNECT_TIMEOUT_S = 5.0
 
 
 def require_ray(who: str) -> None:
@@ -24,11 +25,20 @@ def require_ray(who: str) -> None:
 
 
 def _check_address(address: str) -> None:
-    if address == "auto" or address.startswith("ray://"):
+    """Refuse a malformed address, and one whose port does not answer, in one line.
+
+    Ray itself retries an unreachable head for minutes; a plain TCP connect says it at once.
+    """
+    if address == "auto":
         return
-    host, sep, port = address.rpartition(":")
+    hostport = address[len("ray://"):] if address.startswith("ray://") else address
+    host, sep, port = hostport.rpartition(":")
     if not sep or not host or not port.isdigit():
         raise ValueError(f"--ray-address {address!r} is not auto, ray://host:port or host:port")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        raise ValueError(f"--ray-address {address!r}: nothing answers at {host}:{port} ({exc.strerror or exc})") from None
 
 
 def ray_init(address: str | None = None, num_cpus: int | None = None) -> Any:
@@ -48,7 +58,6 @@ def ray_init(address: str | None = None, num_cpus: int | None = None) -> Any:
         if address is None:
             ray.init(num_cpus=num_cpus, **kwargs)
         else:
-            os.environ.setdefault("RAY_gcs_rpc_server_connect_timeout_s", str(int(CONNECT_TIMEOUT_S)))
             ray.init(address=address, **kwargs)
     except (ConnectionError, RuntimeError, TimeoutError, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
