@@ -6,6 +6,9 @@ Commands::
         the main job: every baseline, the oracle and the shipped agents on the whole suite;
         prints the tables, stores every run, writes report.md and PNG figures to --out
     ahc-eval suite ...              the same, by name
+        [--seeds 0-9] every (policy, scenario, seed); the leaderboard adds IQM and 95 % intervals
+        [--executor local|ray] [--ray-address auto|ray://HOST:PORT] [--num-cpus N] where runs happen
+        [--resume] skip the runs already stored (after a crash, or to add seeds)
     ahc-eval run --policy SPEC --scenario NAME [--seed 0] [--duration 1000] [--db PATH] [--format json]
     ahc-eval leaderboard [--db PATH] [--format table|json|csv|markdown] [--view ranking|runs]
     ahc-eval list                   scenarios and policies
@@ -34,11 +37,13 @@ import baselines
 from ahc_env.metrics import SCORED_S, WARMUP_S
 from eval import report
 from eval.db import default_db_path, open_db
+from eval.executors import EXECUTORS, run_suite_seeds, seeds_units
 from eval.findings import check_findings
 from eval.policies import default_policy_specs, shipped_agent_names
 from eval.reproduce import reproduce
+from eval.stats import parse_seeds
 from eval.scenarios import SCENARIOS, get_scenario
-from eval.suite import SUITE, run_one, run_suite, suite_units
+from eval.suite import SUITE, run_one, suite_units
 
 FORMATS = ("table", "json", "markdown")
 BOARD_FORMATS = ("table", "json", "csv", "markdown")
@@ -88,6 +93,16 @@ def _suite_options(p: argparse.ArgumentParser) -> None:
     _overrides(p)
     p.add_argument("--jobs", type=int, choices=(1, 2), default=2,
                    help="processes: 2 runs the oracle in a worker beside the rest (default 2)")
+    p.add_argument("--seeds", default=None, metavar="LIST",
+                   help="evaluation seeds: ranges and lists, e.g. 0-9 or 0,3,7 (default: --seed's one)")
+    p.add_argument("--executor", choices=EXECUTORS, default="local",
+                   help="local (this machine, --jobs) or ray (one Ray task per policy, scenario and seed)")
+    p.add_argument("--ray-address", default=None, metavar="ADDRESS",
+                   help="with --executor ray: auto or ray://HOST:PORT of a cluster (default: a local Ray instance)")
+    p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)")
+    p.add_argument("--resume", action="store_true",
+                   help="skip every run already stored in --db (same policy and sha256, scenario and version, "
+                        "overrides, seed, duration, package version)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures (the report still gets written)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -176,18 +191,47 @@ def _cmd_run(args: argparse.Namespace) -> None:
         print_rows([row], args.format, list(row))
 
 
+def _seeds_of(args: argparse.Namespace) -> list[int]:
+    """``--seeds`` parsed (ValueError naming it), or ``--seed``'s one."""
+    if args.seeds is None:
+        return [args.seed]
+    if args.seed != 0:
+        raise ValueError("give --seed or --seeds, not both")
+    return parse_seeds(args.seeds)
+
+
+def _check_executor(args: argparse.Namespace) -> None:
+    """Refuse bad executor options, and connect to Ray, before anything is written."""
+    if args.num_cpus is not None and args.num_cpus < 1:
+        raise ValueError(f"--num-cpus must be >= 1, got {args.num_cpus}")
+    if args.executor != "ray":
+        if args.ray_address is not None or args.num_cpus is not None:
+            raise ValueError("--ray-address and --num-cpus need --executor ray")
+        return
+    if args.ray_address is not None and args.num_cpus is not None:
+        raise ValueError("--num-cpus sizes a local Ray instance; a cluster (--ray-address) has its own")
+    from eval.ray_support import ray_init  # lazy: the optional extra
+
+    ray_init(args.ray_address, args.num_cpus)
+
+
 def _cmd_suite(args: argparse.Namespace) -> None:
     t0 = time.perf_counter()
+    seeds = _seeds_of(args)
+    _check_executor(args)
     db_path = Path(args.db) if args.db else default_db_path()
     db = open_db(db_path)
     specs = args.policies or default_policy_specs()
     scenario_names = args.scenarios or list(SUITE)
     err = Console(stderr=True)
-    progress_cm, update = _progress(err, suite_units(len(specs), len(scenario_names)), args.quiet)
+    units = (suite_units(len(specs), len(scenario_names)) if len(seeds) == 1 and args.executor == "local"
+             else seeds_units(len(specs), len(scenario_names), len(seeds), args.executor))
+    progress_cm, update = _progress(err, units, args.quiet)
     try:
         with progress_cm:
-            suite = run_suite(specs, scenario_names, args.seed, args.duration, _overrides_of(args), db=db,
-                              progress=update, jobs=args.jobs)
+            suite = run_suite_seeds(specs, scenario_names, seeds, args.duration, _overrides_of(args), db=db,
+                                    progress=update, jobs=args.jobs, executor=args.executor, resume=args.resume,
+                                    ray_address=args.ray_address, num_cpus=args.num_cpus)
     finally:
         db.close()
     out = Path(args.out)
@@ -206,9 +250,12 @@ def _cmd_suite(args: argparse.Namespace) -> None:
     names = [sc.name for sc in suite.scenarios]
     for title, trows, cols in report.suite_tables(rows, names):
         console.print(report.rich_table(trows, cols, title))
-    head = report.headline(report.ranking(rows, names, overrides=True), rows, overrides=True)
+    ranked = report.ranking(rows, names, overrides=True)
+    head = report.headline(ranked, rows, overrides=True)
     if head:
         console.print(head)
+    for line in report.overlap_lines(ranked):
+        console.print(line)
     console.print(f"{len(rows)} runs stored in {db_path}; report {out / 'report.md'} and {len(figures)} figures "
                   f"in {out}/; {total:.1f} s in all (suite {suite.wall_s:.1f} s)")
 
@@ -247,6 +294,8 @@ def _cmd_leaderboard(args: argparse.Namespace) -> None:
         head = report.headline(ranked, rows)
         if head:
             print(head)
+        for line in report.overlap_lines(ranked):
+            print(line)
 
 
 def _cmd_list() -> None:

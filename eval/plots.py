@@ -44,8 +44,11 @@ def figure_policies(suite: Any) -> list[str]:
 
 
 def _records(suite: Any, scenario: str, policies: Sequence[str]) -> list[Any]:
+    """The records drawn for ``scenario``: the first evaluation seed's, over several seeds."""
+    seeds = [r.prepared.seed for r in suite.records if r.prepared.seed is not None]
+    first = min(seeds) if seeds else None
     by = {r.policy.name: r for r in suite.records
-          if base_name(r.prepared.scenario.name) == scenario and r.plot is not None}
+          if base_name(r.prepared.scenario.name) == scenario and r.plot is not None and r.prepared.seed == first}
     return [by[p] for p in policies if p in by]
 
 
@@ -204,11 +207,23 @@ def leaderboard_chart(rank_rows: Sequence[dict[str, Any]], path: str | os.PathLi
     y = np.arange(len(rows))
     a1.barh(y, score, color=colours)
     a1.set_yticks(y, names, fontsize=8)
+    low = np.array([np.nan if r.get("ci95_low_pct") is None else r["ci95_low_pct"] for r in rows], dtype=float)
+    high = np.array([np.nan if r.get("ci95_high_pct") is None else r["ci95_high_pct"] for r in rows], dtype=float)
+    mid = np.array([np.nan if r.get("iqm_pct") is None else r["iqm_pct"] for r in rows], dtype=float)
+    has = np.isfinite(low) & np.isfinite(high) & np.isfinite(mid)
+    if has.any():  # the IQM over seeds and its 95 % stratified-bootstrap interval (eval.stats)
+        err = np.vstack([mid[has] - low[has], high[has] - mid[has]])
+        a1.errorbar(mid[has], y[has], xerr=err, fmt="o", color="k", ms=3, capsize=3, lw=1,
+                    label="IQM, 95 % CI over seeds")
     a1.set_xlim(0.0, 100.0)
     a1.set_xlabel("composite: mean heave compensation floored at 0, %")
     a1.grid(axis="x", alpha=0.3)
     residual = np.clip(100.0 - score, 1e-6, None)
     a2.barh(y, residual, color=colours)
+    if has.any():
+        r_mid = np.clip(100.0 - mid[has], 1e-6, None)
+        r_err = np.vstack([r_mid - np.clip(100.0 - high[has], 1e-6, None), np.clip(100.0 - low[has], 1e-6, None) - r_mid])
+        a2.errorbar(r_mid, y[has], xerr=r_err, fmt="o", color="k", ms=3, capsize=3, lw=1)
     a2.set_xscale("log")
     a2.set_xlabel("residual motion, 100 - composite (%), log")
     a2.grid(axis="x", alpha=0.3, which="both")

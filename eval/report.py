@@ -15,6 +15,14 @@ partial score and no rank. Ranks are within a knowledge class (``causal``, ``pre
 ``oracle``): a causal policy and a preview policy are not rivals. ``gap_to_oracle_pp`` is the
 oracle's composite minus the policy's, in percentage points: how far it is from the physical
 limit on the same records.
+
+Statistics over seeds
+---------------------
+With several evaluation seeds (``ahc-eval --seeds 0-9``) each ranked policy also gets, over its
+``seeds x scenarios`` score matrix (floored at 0; :mod:`eval.stats`), the interquartile mean
+``iqm_pct`` and its 95 % stratified-bootstrap interval ``ci95_low_pct``..``ci95_high_pct``
+(Agarwal et al. 2021), and ``ci_overlaps`` names the policies of its class whose interval
+overlaps its own: the data cannot tell those apart. With one seed there is no interval.
 """
 
 from __future__ import annotations
@@ -33,6 +41,7 @@ import baselines
 from ahc_env.policy import KNOWLEDGE
 from eval.paper import PAPER_COMPENSATION_PCT, TABLE_LABELS
 from eval.scenarios import SCENARIOS, SEA_STATE_SCENARIOS
+from eval.stats import STATS_COLUMNS, add_seed_stats, compact_seeds, mean_over_seeds, overlap_lines
 
 #: Scenarios of the composite score (every named scenario).
 COMPOSITE_SCENARIOS = tuple(SCENARIOS)
@@ -42,8 +51,9 @@ ROBUSTNESS = ("payload-500", "payload-2000", "friction-low", "friction-high", "b
 
 #: Columns of the ranking, in order.
 RANKING_COLUMNS = ("rank", "policy", "knowledge", "preview_s", "control_dt", "composite_pct", "gap_to_oracle_pp",
-                   "mean_pct", "sea_states_pct", "robustness_pct", "worst_scenario", "worst_pct", "scenarios",
-                   "agent_sha256")
+                   "mean_pct", "seeds", "iqm_pct", "ci95_low_pct", "ci95_high_pct", "ci_overlaps",
+                   "sea_states_pct", "robustness_pct", "worst_scenario", "worst_pct", "scenarios", "agent_sha256")
+
 #: Columns of the per-run leaderboard rows as printed (JSON/CSV; the table drops the last 5), in
 #: order (the database's columns are :data:`eval.db.RUN_COLUMNS`).
 RUN_TABLE_COLUMNS = ("policy", "knowledge", "preview_s", "control_dt", "scenario", "seed", "duration_s",
@@ -108,6 +118,7 @@ def ranking(rows: Sequence[dict[str, Any]], scenarios: Sequence[str] = COMPOSITE
             "scenarios": f"{len(have)}/{len(suite)}", "complete": len(have) == len(suite),
             "agent_sha256": (m.get("agent_sha256") or "")[:12] or None, "duration_s": duration_s,
         })
+    add_seed_stats(out, std, suite)
     oracle = [r for r in out if r["knowledge"] == "oracle" and r["complete"]]
     limit = max((r["composite_pct"] for r in oracle), default=None)
     for r in out:
@@ -296,9 +307,13 @@ def suite_tables(rows: Sequence[dict[str, Any]], scenarios: Sequence[str] | None
     chosen = list(scenarios or COMPOSITE_SCENARIOS)
     rank = ranking(rows, chosen, overrides=True)
     what = "the suite" if set(chosen) == set(COMPOSITE_SCENARIOS) else f"{len(chosen)} scenarios"
+    seeds = {r.get("seed") for r in rows}
+    cols = RANKING_COLUMNS[:-1] if len(seeds) > 1 else tuple(c for c in RANKING_COLUMNS[:-1] if c not in STATS_COLUMNS)
     tables.append((f"Leaderboard (composite = mean over {what} of heave compensation % floored at 0, "
-                   "ranked within class)",
-                   rank, RANKING_COLUMNS[:-1]))
+                   "ranked within class" + (f"; IQM and 95 % interval over {len(seeds)} seeds" if len(seeds) > 1 else "")
+                   + ")", rank, cols))
+    if len(seeds) > 1:
+        rows = mean_over_seeds(rows)
     for sea in SEA_STATE_SCENARIOS:
         sub = [r for r in sea_state_rows(rows) if r["sea_state"] == sea]
         if sub:
@@ -328,7 +343,9 @@ def markdown_report(suite: Any, figures: Sequence[str] = (), db_path: str | None
     lines = ["# ahc-eval report", ""]
     lines.append(f"- suite id `{suite.suite_id}`, ahc-gym {ahc_env.__version__}")
     if first is not None:
-        lines.append(f"- evaluation seed {first.seed}, scored {first.window[0]:g}-{first.window[1]:g} s "
+        seeds = sorted({r.prepared.seed for r in suite.records if r.prepared.seed is not None})
+        what = f"seed {first.seed}" if len(seeds) <= 1 else f"seeds {compact_seeds(seeds)} ({len(seeds)})"
+        lines.append(f"- evaluation {what}, scored {first.window[0]:g}-{first.window[1]:g} s "
                      f"({first.scored_s:g} s) at the 1 ms plant step"
                      + (f", overrides {json.dumps(first.overrides, sort_keys=True)}" if first.overrides else ""))
     lines.append(f"- {len(suite.policies)} policies x {len(suite.scenarios)} scenarios = {len(rows)} runs; "
@@ -344,6 +361,10 @@ def markdown_report(suite: Any, figures: Sequence[str] = (), db_path: str | None
     head = headline(rank, rows, overrides=True)
     if head:
         lines += [f"**{head}**", ""]
+    overlaps = overlap_lines(rank)
+    if overlaps:
+        lines += ["Policies whose 95 % intervals overlap (stratified bootstrap of the IQM over seeds):", ""]
+        lines += [f"- {line}" for line in overlaps] + [""]
     lines += ["Composite score: the mean over the scenarios run (each weighted equally; the leaderboard "
               "ranks only policies with all 15) of the heave compensation (%) floored at 0, so a scenario a "
               "policy makes worse than doing nothing counts 0; `mean_pct` is the plain mean. In the offset "

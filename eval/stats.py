@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from scipy.stats import trim_mean
@@ -31,6 +32,8 @@ BOOTSTRAP_REPS = 2000
 BOOTSTRAP_SEED = 20211207
 #: Two-sided confidence level of the intervals.
 CONFIDENCE = 0.95
+#: Columns the statistics over seeds add to a leaderboard ranking row (:mod:`eval.report`).
+STATS_COLUMNS = ("seeds", "iqm_pct", "ci95_low_pct", "ci95_high_pct", "ci_overlaps")
 
 
 def iqm(scores: np.ndarray) -> float:
@@ -123,3 +126,89 @@ def parse_seeds(text: str) -> list[int]:
     if twice:
         raise ValueError(f"--seeds names some seeds twice ({', '.join(map(str, twice[:5]))}); {forms}")
     return seeds
+
+
+# --------------------------------------------------------------------------- leaderboard rows
+
+
+def _mean_of(values: Sequence[float | None]) -> float | None:
+    v = [x for x in values if x is not None]
+    return sum(v) / len(v) if v else None
+
+
+def per_seed_scores(rows: Sequence[dict[str, Any]], key: str = "heave_compensation_pct"
+                    ) -> dict[str, dict[str, dict[int, float]]]:
+    """policy -> scenario -> seed -> ``key`` (the latest row of each wins; rows come oldest first)."""
+    acc: dict[str, dict[str, dict[int, float]]] = {}
+    for r in rows:
+        if r.get(key) is not None and r.get("seed") is not None:
+            acc.setdefault(r["policy"], {}).setdefault(r["scenario"], {})[int(r["seed"])] = float(r[key])
+    return acc
+
+
+def add_seed_stats(rank_rows: list[dict[str, Any]], rows: Sequence[dict[str, Any]], scenarios: Sequence[str]) -> None:
+    """Fill :data:`STATS_COLUMNS` of every ranking row (in place) from the run ``rows``.
+
+    The matrix is over the scenarios the policy has of ``scenarios`` and the seeds it has in all
+    of them; intervals need two seeds or more, and overlaps are within a knowledge class.
+    """
+    table = per_seed_scores(rows)
+    for r in rank_rows:
+        have = [s for s in scenarios if s in table.get(r["policy"], {})]
+        matrix = score_matrix(table[r["policy"]], have) if have else None
+        r.update({c: None for c in STATS_COLUMNS})
+        if matrix is None:
+            continue
+        summary = summarize(matrix)
+        r["seeds"], r["iqm_pct"] = summary["seeds"], summary["iqm_pct"]
+        if summary["seeds"] >= 2:
+            r["ci95_low_pct"], r["ci95_high_pct"] = summary["ci95_low_pct"], summary["ci95_high_pct"]
+    with_ci = [r for r in rank_rows if r["ci95_low_pct"] is not None]
+    for r in with_ci:
+        r["ci_overlaps"] = ",".join(o["policy"] for o in with_ci if o is not r and o["knowledge"] == r["knowledge"]
+                                    and intervals_overlap(r, o)) or None
+
+
+def overlap_lines(rank_rows: Sequence[dict[str, Any]]) -> list[str]:
+    """One sentence per pair of policies of one class whose 95 % intervals overlap."""
+    out = []
+    with_ci = [r for r in rank_rows if r.get("ci95_low_pct") is not None]
+    for i, a in enumerate(with_ci):
+        for b in with_ci[i + 1:]:
+            if a["knowledge"] == b["knowledge"] and intervals_overlap(a, b):
+                out.append(f"{a['policy']} [{a['ci95_low_pct']:.2f}, {a['ci95_high_pct']:.2f}] and {b['policy']} "
+                           f"[{b['ci95_low_pct']:.2f}, {b['ci95_high_pct']:.2f}]: 95 % intervals of the IQM overlap "
+                           f"over {min(a['seeds'], b['seeds'])} seeds; the data cannot tell them apart")
+    return out
+
+
+def compact_seeds(seeds: Sequence[int]) -> str:
+    """``[0, 1, 2, 5]`` -> ``"0-2,5"`` (the form ``--seeds`` reads)."""
+    parts, run = [], []
+    for s in sorted(seeds):
+        if run and s == run[-1] + 1:
+            run.append(s)
+            continue
+        if run:
+            parts.append(f"{run[0]}-{run[-1]}" if len(run) > 1 else str(run[0]))
+        run = [s]
+    if run:
+        parts.append(f"{run[0]}-{run[-1]}" if len(run) > 1 else str(run[0]))
+    return ",".join(parts)
+
+
+def mean_over_seeds(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per (policy, scenario): every number averaged over its seeds (the tables of a
+    suite over several seeds); the first row's other fields."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["policy"], r["scenario"]), []).append(r)
+    out = []
+    for members in groups.values():
+        row = dict(members[0])
+        for k, v in row.items():
+            if isinstance(v, float) and k not in ("preview_s", "control_dt", "duration_s"):
+                row[k] = _mean_of([m.get(k) for m in members])
+        row["seeds"] = len(members)
+        out.append(row)
+    return out

@@ -119,7 +119,8 @@ class SuiteResult:
 def run_suite(policy_specs: Sequence[str | PolicyEntry], scenario_names: Sequence[str] | None = None,
               seed: int = 0, scored_s: float = SCORED_S, overrides: dict[str, Any] | None = None,
               db: Any = None, keep_plot: bool = True,
-              progress: Callable[[str, int], None] | None = None, jobs: int = 1) -> SuiteResult:
+              progress: Callable[[str, int], None] | None = None, jobs: int = 1, suite_id: str | None = None,
+              skip: Callable[[PolicyEntry, Prepared], bool] | None = None) -> SuiteResult:
     """Score every policy on every scenario, writing each run to ``db`` as soon as it is done.
 
     Parameters
@@ -139,6 +140,11 @@ def run_suite(policy_specs: Sequence[str | PolicyEntry], scenario_names: Sequenc
         With 2 or more (and ``fork`` available), the oracle-class controllers (the slowest:
         a QP per scenario) run in one forked worker process while this one runs the rest; the
         worker only computes, and this process writes every row. Results are identical.
+    suite_id : str, optional
+        The id the rows get (default: a new one); a run over several seeds shares one.
+    skip : callable(policy, prepared) -> bool, optional
+        Runs it returns True for are not run (``ahc-eval --resume``: already stored); a scenario
+        no policy runs is not prepared. A policy with a skipped run stays in this process.
     """
     t0 = time.perf_counter()
     given = {k: v for k, v in (overrides or {}).items() if v is not None}
@@ -152,13 +158,19 @@ def run_suite(policy_specs: Sequence[str | PolicyEntry], scenario_names: Sequenc
         if not p.is_controller:
             for sc in scenarios:
                 check_policy_spaces(p, sc)
-    suite_id = uuid.uuid4().hex[:12]
+    suite_id = suite_id or uuid.uuid4().hex[:12]
 
     def note(text: str, advance: int = 0) -> None:
         if progress:
             progress(text, advance)
 
+    chosen = scenarios
+    if skip is not None:  # prepare only the scenarios some policy still runs
+        light = {sc.name: Prepared(sc, int(seed), float(scored_s), given, None, None) for sc in scenarios}
+        todo = {(p.name, sc.name) for p in policies for sc in scenarios if not skip(p, light[sc.name])}
+        scenarios = [sc for sc in scenarios if any((p.name, sc.name) in todo for p in policies)]
     prepared = prepare(scenarios, seed, scored_s, given, note)
+    wanted = (lambda p, pr: True) if skip is None else (lambda p, pr: (p.name, pr.scenario.name) in todo)
     prepare_s = time.perf_counter() - t0
     records: list[RunRecord] = []
 
@@ -168,7 +180,8 @@ def run_suite(policy_specs: Sequence[str | PolicyEntry], scenario_names: Sequenc
             db.insert_run(record.row(), (record.plot.omega, record.plot.psd) if record.plot else None)
         records.append(record)
 
-    offload = [p for p in policies if p.is_controller and p.knowledge == "oracle"] if jobs > 1 else []
+    offload = [p for p in policies if p.is_controller and p.knowledge == "oracle"
+               and all(wanted(p, pr) for pr in prepared)] if jobs > 1 else []
     worker = Worker(offload, prepared, keep_plot) if offload and can_fork() else None
 
     def collect(block: bool = False) -> None:
@@ -182,6 +195,8 @@ def run_suite(policy_specs: Sequence[str | PolicyEntry], scenario_names: Sequenc
             continue
         if p.is_controller:
             for pr in prepared:
+                if not wanted(p, pr):
+                    continue
                 collect()
                 note(f"{p.name} / {pr.scenario.name}")
                 keep(run_controller(p, pr, keep_plot))
@@ -193,7 +208,9 @@ def run_suite(policy_specs: Sequence[str | PolicyEntry], scenario_names: Sequenc
                 keep(record)
                 note(f"{_p.name} / {record.prepared.scenario.name}", 1)
 
-            run_learned(p, prepared, keep_plot, done)
+            mine = [pr for pr in prepared if wanted(p, pr)]
+            if mine:
+                run_learned(p, mine, keep_plot, done)
             collect()
     if worker is not None:
         note(f"{', '.join(p.name for p in offload)} (worker)")
@@ -201,7 +218,7 @@ def run_suite(policy_specs: Sequence[str | PolicyEntry], scenario_names: Sequenc
     order = {(p.name, pr.scenario.name): i for i, (p, pr) in
              enumerate((p, pr) for p in policies for pr in prepared)}
     records.sort(key=lambda r: order[(r.policy.name, r.prepared.scenario.name)])
-    return SuiteResult(suite_id, records, time.perf_counter() - t0, prepare_s, policies, scenarios)
+    return SuiteResult(suite_id, records, time.perf_counter() - t0, prepare_s, policies, chosen)
 
 
 def suite_units(n_policies: int, n_scenarios: int) -> int:
