@@ -21,7 +21,7 @@ CONNECT_TIMEOUT_S = 5.0
 def require_ray(who: str) -> None:
     """``ValueError`` naming the extra when Ray is not installed."""
     if importlib.util.find_spec("ray") is None:
-        raise ValueError(f"{who} with Ray needs the ray extra: {RAY_EXTRA}")
+        raise ValueError(f"{who} needs Ray, an optional extra: {RAY_EXTRA}")
 
 
 def _check_address(address: str) -> None:
@@ -46,10 +46,10 @@ def ray_init(address: str | None = None, num_cpus: int | None = None) -> Any:
     require_ray("--executor ray")
     import ray
 
-    if ray.is_initialized():
-        return ray
     if address is not None:
         _check_address(address)
+    if ray.is_initialized():
+        return ray
     # The workers import this project: make them find it the way this process does.
     env = {"env_vars": {"PYTHONPATH": os.pathsep.join(p for p in (os.environ.get("PYTHONPATH"), os.getcwd()) if p)}}
     os.environ.setdefault("RAY_ACCEL_ENV_VAR_OVERRIDE_ON_ZERO", "0")
