@@ -6,6 +6,7 @@ Examples::
     ahc-train --algo ppo --timesteps 20000 --seed 1 --out runs/ppo
     ahc-train --algo sac --resume runs/sac/sac.zip --timesteps 400000
     ahc-train --algo sac --config my.yml --tensorboard runs/tb --progress-bar
+    ahc-train --algo ppo --seeds 0,1,2 --executor ray    # ppo-s0, ppo-s1, ppo-s2 as Ray tasks
 
 Every argument and every value of the config is checked before any env or model is built; a
 bad one prints one line naming it and exits 2. The agent is named ``--name`` (default: the
@@ -79,20 +80,70 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-seeds", type=int, default=2, help="validation episodes per sea (2)")
     p.add_argument("--eval-scored-s", type=float, default=100.0, help="scored seconds per validation episode (100)")
     p.add_argument("--plot", action="store_true", help="write NAME_curve.png from the learning curve at the end")
+    p.add_argument("--seeds", default=None, metavar="LIST",
+                   help="train one agent per seed, named NAME-s<seed> (ranges and lists: 0-4 or 0,1,2)")
+    p.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="with --seeds: local (one after another) or ray (one Ray task per seed)")
+    p.add_argument("--ray-address", default=None, help="with --executor ray: auto or ray://HOST:PORT (default: local Ray)")
+    p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)")
     p.add_argument("--quiet", action="store_true")
     return p
+
+
+def check_seed_args(args: argparse.Namespace, argv: list[str] | None) -> list[int] | None:
+    """The ``--seeds`` list (None without it); ValueError for options that do not go with it."""
+    if args.seeds is None:
+        if args.executor != "local" or args.ray_address is not None or args.num_cpus is not None:
+            raise ValueError("--executor, --ray-address and --num-cpus go with --seeds")
+        return None
+    from eval.stats import parse_seeds  # lazy: only --seeds needs it
+
+    seeds = parse_seeds(args.seeds)
+    given = sys.argv[1:] if argv is None else argv
+    if any(a == "--seed" or a.startswith("--seed=") for a in given):
+        raise ValueError("give --seed or --seeds, not both")
+    if args.resume is not None:
+        raise ValueError("--resume continues one agent; it does not go with --seeds")
+    if any(s >= 2**32 for s in seeds):
+        raise ValueError("--seeds must be in [0, 2**32)")
+    if args.executor != "ray" and (args.ray_address is not None or args.num_cpus is not None):
+        raise ValueError("--ray-address and --num-cpus need --executor ray")
+    if args.num_cpus is not None and args.num_cpus < 1:
+        raise ValueError(f"--num-cpus must be >= 1, got {args.num_cpus}")
+    return seeds
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         check_args(args)
+        seeds = check_seed_args(args, argv)
         from train.config import load_hyperparams
 
         load_hyperparams(args.algo, args.config)  # every config value, before any work
+        if seeds is not None and args.executor == "ray":
+            from eval.ray_support import ray_init  # lazy: the optional extra; an unreachable address fails now
+
+            ray_init(args.ray_address, args.num_cpus)
     except ValueError as exc:
         print(f"ahc-train: error: {exc}", file=sys.stderr)
         return 2
+    if seeds is not None:
+        from train.seeds import train_seeds
+
+        kwargs = dict(algo=args.algo, config=str(Path(args.config).resolve()) if args.config else None,
+                      timesteps=args.timesteps, n_envs=args.n_envs, out=args.out, name=args.name,
+                      tensorboard=args.tensorboard, progress_bar=args.progress_bar, eval_freq=args.eval_freq,
+                      eval_seeds=args.eval_seeds, eval_scored_s=args.eval_scored_s, verbose=0 if args.quiet else 1,
+                      command=command_line_of(argv))
+        try:
+            paths = train_seeds(kwargs, seeds, args.executor, args.ray_address, args.num_cpus)
+        except ValueError as exc:
+            print(f"ahc-train: error: {exc}", file=sys.stderr)
+            return 2
+        if not args.quiet:
+            print(f"trained {len(paths)} agents: " + ", ".join(str(p) for p in paths))
+        return 0
     from train.train import command_line, plot_curve, train
 
     try:
@@ -108,6 +159,13 @@ def main(argv: list[str] | None = None) -> int:
         curve = path.with_name(f"{path.stem}_curve.csv")
         plot_curve(curve, path.with_name(f"{path.stem}_curve.png"), f"{args.algo.upper()} on AHC-v0")
     return 0
+
+
+def command_line_of(argv: list[str] | None) -> str:
+    """The command as the card records it."""
+    from train.train import command_line
+
+    return command_line() if argv is None else "ahc-train " + " ".join(argv)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ import platform
 import shlex
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -153,8 +154,9 @@ class ValidationCallback(BaseCallback):
 
     def __init__(self, interface: dict[str, Any], cfg: TrainConfig, out: Path, name: str, eval_freq: int,
                  eval_seeds: int, eval_scored_s: float, training: dict[str, Any], t_start: float,
-                 verbose: int) -> None:
+                 verbose: int, on_validation: Callable[[dict[str, float]], None] | None = None) -> None:
         super().__init__(verbose)
+        self.on_validation = on_validation
         self.interface, self.cfg, self.out, self.name = interface, cfg, out, name
         self.eval_freq, self.eval_seeds, self.eval_scored_s = eval_freq, eval_seeds, eval_scored_s
         self.training_info, self.t_start = training, t_start
@@ -206,16 +208,22 @@ class ValidationCallback(BaseCallback):
             self.best = mean
             save_agent(self.model, self.training_env, self.out / f"{self.name}_best.zip", self.cfg.algo,
                        self.cfg.env_kwargs, {**self.training_info, "timesteps": self.num_timesteps, "wall_s": wall, "validation": scores})
+        if self.on_validation is not None:  # after the curve and the best model are on disk
+            self.on_validation(dict(row))
 
 
 def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: int | None = None, seed: int = 0,
           n_envs: int | None = None, out: str | os.PathLike[str] = "runs", name: str | None = None,
           resume: str | os.PathLike[str] | None = None, tensorboard: str | None = None, progress_bar: bool = False,
           eval_freq: int | None = None, eval_seeds: int = 2, eval_scored_s: float = 100.0,
-          overrides: dict[str, Any] | None = None, verbose: int = 1, command: str | None = None) -> Path:
+          overrides: dict[str, Any] | None = None, verbose: int = 1, command: str | None = None,
+          on_validation: Callable[[dict[str, float]], None] | None = None) -> Path:
     """Train ``algo`` on AHC-v0 and save ``OUT/NAME.zip`` + card; return the zip path.
 
     ``overrides`` replace hyperparameters of the config entry (same keys as the YAML).
+    ``on_validation(row)`` is called after every validation with its curve row (``timesteps``,
+    ``wall_s``, one key per validation sea and ``mean``, %): ``ahc-tune`` reports it to Ray Tune,
+    whose early stopping may end the trial from inside it.
     """
     algo = str(algo).lower()
     if algo not in ALGOS:
@@ -265,7 +273,8 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
     interface = interface_kwargs(cfg.env_kwargs)
     eval_freq = int(eval_freq or max(total // 20, 1000))
     t0 = time.perf_counter()
-    callback = ValidationCallback(interface, cfg, out, name, eval_freq, eval_seeds, eval_scored_s, training, t0, verbose)
+    callback = ValidationCallback(interface, cfg, out, name, eval_freq, eval_seeds, eval_scored_s, training, t0, verbose,
+                                  on_validation)
     model.learn(remaining, callback=callback, progress_bar=progress_bar, reset_num_timesteps=reset, tb_log_name=name)
     wall = time.perf_counter() - t0 + training.pop("wall_s_before", 0.0)
     training.update({"timesteps": int(model.num_timesteps), "wall_s": round(wall, 1),
