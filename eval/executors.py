@@ -7,10 +7,13 @@ same wherever it ran (only ``sim_wall_s``, ``created_utc`` and ``suite_id`` diff
 
 - ``local``: :func:`eval.suite.run_suite` once per seed (learned agents batched over the
   scenarios, the oracle in a forked worker with ``jobs=2``);
-- ``ray``: one Ray task per ``(policy, scenario, seed)``. The task resolves the policy and
-  prepares the scenario's signals itself (only names and numbers travel to it), and returns the
-  metrics, the wall time and the plot data; the driver writes each row to the store as it
-  arrives (one transaction per row), so a driver killed midway keeps every finished row.
+- ``ray``: one Ray task per ``(policy, scenario, seed)``. The signals of each ``(scenario,
+  seed)`` are prepared by one Ray task from names and numbers (nothing large leaves the
+  driver) and shared by every policy's run task on them through Ray's object store (zero-copy
+  on a node, read-only), as the local executor shares them in memory; a run task resolves the
+  policy where it runs and returns the metrics, the wall time and the plot data. The driver
+  writes each row to the store as it arrives (one transaction per row), so a driver killed
+  midway keeps every finished row.
 
 ``resume`` skips every run whose identity (:func:`run_key`) is already stored, with either
 executor, so a rerun after a crash completes only the rest.
@@ -97,24 +100,32 @@ def portable_spec(spec: str) -> str:
 _POLICY_CACHE: dict[str, PolicyEntry] = {}
 
 
-def compute_run(spec: str, scenario_name: str, seed: int, scored_s: float, overrides: dict[str, Any],
-                keep_plot: bool) -> tuple[dict[str, float | None], float, Any]:
-    """One ``(policy, scenario, seed)``: prepare its signals here and run it through the one run path.
+def prepare_run(scenario_name: str, seed: int, scored_s: float, overrides: dict[str, Any]) -> Prepared:
+    """One scenario's signals for one seed (:func:`eval.suite.prepare`): a Ray task whose result
+    every policy's run on that scenario and seed shares through the node's object store."""
+    given = {k: v for k, v in overrides.items() if v is not None}
+    return prepare(resolve_scenarios([scenario_name], **given), seed, scored_s, given)[0]
 
-    Returns ``(metrics, sim_wall_s, plot)``: small, whatever the signals' size. The policy is
-    resolved once per process (a worker runs many tasks).
+
+def run_prepared(spec: str, prepared: Prepared, keep_plot: bool) -> tuple[dict[str, float | None], float, Any]:
+    """One policy on prepared signals through the one run path; ``(metrics, sim_wall_s, plot)``.
+
+    The policy is resolved once per process (a worker runs many tasks).
     """
     policy = _POLICY_CACHE.get(spec)
     if policy is None:
         policy = _POLICY_CACHE[spec] = resolve_policy(spec)
-    given = {k: v for k, v in overrides.items() if v is not None}
-    scenario = resolve_scenarios([scenario_name], **given)[0]
-    prepared = prepare([scenario], seed, scored_s, given)
     if policy.is_controller:
-        record = run_controller(policy, prepared[0], keep_plot)
+        record = run_controller(policy, prepared, keep_plot)
     else:
-        record = run_learned(policy, prepared, keep_plot)[0]
+        record = run_learned(policy, [prepared], keep_plot)[0]
     return record.metrics, record.sim_wall_s, record.plot
+
+
+def compute_run(spec: str, scenario_name: str, seed: int, scored_s: float, overrides: dict[str, Any],
+                keep_plot: bool) -> tuple[dict[str, float | None], float, Any]:
+    """One ``(policy, scenario, seed)`` from names and numbers: prepare, then run, here."""
+    return run_prepared(spec, prepare_run(scenario_name, seed, scored_s, overrides), keep_plot)
 
 
 def noop() -> float:
@@ -175,29 +186,49 @@ def _run_ray(ray: Any, policy_specs: Sequence[str | PolicyEntry], scenario_names
             raise ValueError(f"policy {p.spec!r} lives in __main__, which Ray workers cannot import")
     done = stored_keys(db) if resume else set()
     suite_id = uuid.uuid4().hex[:12]
-    task = ray.remote(num_cpus=1)(compute_run)
-    pending: dict[Any, tuple[PolicyEntry, Prepared]] = {}
+    prep_task = ray.remote(num_cpus=1)(prepare_run)
+    run_task = ray.remote(num_cpus=1)(run_prepared)
+    groups = []  # (scenario, seed) -> the runs on its signals still to do
     for seed in seeds:
-        for p in policies:
-            for name, sc in zip(names, scenarios):
-                light = light_prepared(sc, seed, scored_s, given)
-                if resume and planned_key(p, light) in done:
-                    continue
-                ref = task.remote(portable_spec(p.spec), name, seed, float(scored_s), given,
-                                  keep_plot)
-                pending[ref] = (p, light)
+        for name, sc in zip(names, scenarios):
+            light = light_prepared(sc, seed, scored_s, given)
+            todo = [p for p in policies if not (resume and planned_key(p, light) in done)]
+            if todo:
+                groups.append((name, light, todo))
+    cpus = max(int(ray.cluster_resources().get("CPU", 1)), 1)
+    window = 2 * cpus  # signals held in the object store at once (about 125 MB each at 1000 s)
+    pending: dict[Any, tuple[PolicyEntry, Prepared, int]] = {}
+    left: dict[int, int] = {}
     records: list[RunRecord] = []
-    while pending:
+
+    def submit(g: int) -> None:
+        name, light, todo = groups[g]
+        signals = prep_task.remote(name, light.seed, float(scored_s), given)
+        for p in todo:
+            pending[run_task.remote(portable_spec(p.spec), signals, keep_plot)] = (p, light, g)
+        left[g] = len(todo)  # the signals are freed once these runs are done (no reference is kept)
+
+    def receive() -> None:
         ready, _ = ray.wait(list(pending), num_returns=1)
         for ref in ready:
-            p, light = pending.pop(ref)
+            p, light, g = pending.pop(ref)
             metrics, wall, plot = ray.get(ref)
             record = RunRecord(p, light, metrics, wall, plot, suite_id=suite_id)
             if db is not None:
                 db.insert_run(record.row(), (plot.omega, plot.psd) if plot is not None else None)
             records.append(record)
+            left[g] -= 1
+            if not left[g]:
+                del left[g]
             if progress:
                 progress(f"{p.name} / {light.scenario.name} / seed {light.seed}", 1)
+
+    for g in range(len(groups)):
+        while len(left) >= window:
+            receive()
+        submit(g)
+    while pending:
+        receive()
     order = {(p.name, s, sc.name): i for i, (s, p, sc) in
              enumerate((s, p, sc) for s in seeds for p in policies for sc in scenarios)}
     records.sort(key=lambda r: order[(r.policy.name, r.prepared.seed, r.prepared.scenario.name)])
@@ -211,5 +242,5 @@ def seeds_units(n_policies: int, n_scenarios: int, n_seeds: int, executor: str =
     return n_seeds * n_scenarios * (1 + n_policies)
 
 
-__all__ = ["EXECUTORS", "RUN_KEY_FIELDS", "compute_run", "light_prepared", "noop", "planned_key", "portable_spec",
+__all__ = ["EXECUTORS", "RUN_KEY_FIELDS", "compute_run", "prepare_run", "run_prepared", "light_prepared", "noop", "planned_key", "portable_spec",
            "resolve_policies", "run_key", "run_suite_seeds", "seeds_units", "stored_keys"]

@@ -66,3 +66,55 @@ def test_parse_seeds(text, seeds):
 def test_parse_seeds_refuses_malformed(text):
     with pytest.raises(ValueError, match="--seeds"):
         parse_seeds(text)
+
+
+# --------------------------------------------------------------------------- leaderboard rows
+
+from eval.report import ranking  # noqa: E402
+from eval.stats import compact_seeds, mean_over_seeds, overlap_lines  # noqa: E402
+
+
+def _rows(policy, knowledge, table):
+    """Run rows of ``policy`` from ``{scenario: [score per seed]}``."""
+    return [{"policy": policy, "knowledge": knowledge, "preview_s": 0.0, "control_dt": 0.001, "scenario": sc,
+             "seed": k, "duration_s": 100.0, "scenario_overrides": {}, "heave_compensation_pct": v,
+             "rms_compensated_m": 0.01 * (k + 1)}
+            for sc, vals in table.items() for k, v in enumerate(vals)]
+
+
+def test_ranking_gets_iqm_interval_and_overlaps_per_class():
+    rng = np.random.default_rng(3)
+    a = {"slight": list(90 + rng.normal(0, 1, 6)), "rough": list(80 + rng.normal(0, 1, 6))}
+    b = {"slight": list(90.3 + rng.normal(0, 1, 6)), "rough": list(80.2 + rng.normal(0, 1, 6))}
+    c = {"slight": list(50 + rng.normal(0, 1, 6)), "rough": list(-20 + rng.normal(0, 1, 6))}
+    rows = _rows("a", "causal", a) + _rows("b", "causal", b) + _rows("c", "causal", c) + _rows("p", "preview", b)
+    ranked = {r["policy"]: r for r in ranking(rows, ["slight", "rough"])}
+    flat = np.sort(np.r_[a["slight"], a["rough"]])
+    assert ranked["a"]["iqm_pct"] == pytest.approx(flat[3:9].mean())  # 12 scores: the middle 6
+    assert ranked["a"]["seeds"] == 6
+    assert ranked["c"]["iqm_pct"] == pytest.approx(np.sort(np.r_[c["slight"], [0.0] * 6])[3:9].mean())  # floored
+    for r in ranked.values():
+        assert r["ci95_low_pct"] < r["iqm_pct"] < r["ci95_high_pct"]
+    assert ranked["a"]["ci_overlaps"] == "b" and ranked["b"]["ci_overlaps"] == "a"
+    assert ranked["c"]["ci_overlaps"] is None and ranked["p"]["ci_overlaps"] is None  # another class: no rival
+    lines = overlap_lines(list(ranked.values()))
+    assert len(lines) == 1 and lines[0].startswith("a [") and " and b [" in lines[0]
+
+
+def test_one_seed_has_no_interval():
+    ranked = ranking(_rows("a", "causal", {"slight": [90.0], "rough": [80.0]}), ["slight", "rough"])
+    assert ranked[0]["seeds"] == 1 and ranked[0]["iqm_pct"] == pytest.approx(85.0)
+    assert ranked[0]["ci95_low_pct"] is None and ranked[0]["ci_overlaps"] is None
+
+
+def test_compact_seeds_round_trips_through_parse_seeds():
+    for seeds in ([0], [0, 1, 2, 5], [3, 7, 8, 9, 20]):
+        assert parse_seeds(compact_seeds(seeds)) == seeds
+    assert compact_seeds([0, 1, 2, 5]) == "0-2,5"
+
+
+def test_mean_over_seeds_averages_each_policy_and_scenario():
+    out = mean_over_seeds(_rows("a", "causal", {"slight": [90.0, 80.0], "rough": [70.0, 60.0]}))
+    by = {r["scenario"]: r for r in out}
+    assert by["slight"]["heave_compensation_pct"] == 85.0 and by["rough"]["heave_compensation_pct"] == 65.0
+    assert by["slight"]["rms_compensated_m"] == pytest.approx(0.015) and by["slight"]["seeds"] == 2
