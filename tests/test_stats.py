@@ -98,7 +98,8 @@ def test_ranking_gets_iqm_interval_and_overlaps_per_class():
     assert ranked["a"]["ci_overlaps"] == "b" and ranked["b"]["ci_overlaps"] == "a"
     assert ranked["c"]["ci_overlaps"] is None and ranked["p"]["ci_overlaps"] is None  # another class: no rival
     lines = overlap_lines(list(ranked.values()))
-    assert len(lines) == 1 and lines[0].startswith("a [") and " and b [" in lines[0]
+    assert len(lines) == 1 and {lines[0][:3], lines[0].split(" and ")[1][:3]} == {"a [", "b ["}
+    assert "cannot tell them apart" in lines[0]
 
 
 def test_one_seed_has_no_interval():
