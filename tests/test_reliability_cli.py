@@ -319,7 +319,7 @@ def test_a_bad_out_is_refused_before_the_suite_runs(out, tmp_path, capsys, monke
     def no_work(*args, **kwargs):
         raise AssertionError("the suite ran")
 
-    monkeypatch.setattr(cli, "run_suite", no_work)
+    monkeypatch.setattr(cli, "run_suite_seeds", no_work)
     _fails(["--out", out, "--db", "r.db", "--policies", "pd", "--quiet"], capsys, r"--out .*(a file|cannot write)")
     assert not (tmp_path / "r.db").exists()
 
