@@ -8,7 +8,9 @@ now; ``preview``: the future reference over ``preview_s``; ``oracle``: the whole
 Classical controllers need more than the RL observation (the true plant state, reference
 derivatives, the previewed reference). They get it through one documented channel:
 :class:`LoopInputs`, the exogenous signals of a run sampled at the plant step, handed to
-``run(inputs) -> LoopHistory``. ``run`` integrates the same plant kernel as the env
+``run(inputs) -> LoopHistory``. Its ``measured_reference`` is the reference as the motion
+sensor (MRU) shows it, what a causal controller feeds on; ``reference`` is the truth's, for the
+preview and oracle classes only (and for the simulation and the metric). ``run`` integrates the same plant kernel as the env
 (:func:`ahc_env.plant.step_inplace_nb`), in compiled code, so a 1 kHz controller scores a
 1000 s record in milliseconds.
 """
@@ -20,7 +22,7 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from ahc_env.envs.episode import Episode
+from ahc_env.envs.episode import Episode, measured_heave
 from ahc_env.plant import WinchParams, discretize
 from ahc_env.sea.record import MAX_DERIVATIVE, SampledSignal
 
@@ -41,7 +43,9 @@ class LoopInputs:
     z_winch : ndarray, shape (n + 1,)
         Net heave at the winch, m.
     reference : ndarray, shape (5, n + 1)
-        ``r = -z_winch + setpoint`` and its exact time derivatives 1..4 (m / s^i).
+        ``r = -z_winch + setpoint`` and its exact time derivatives 1..4 (m / s^i): the truth.
+        Only a controller whose class allows it reads it (``preview``: the future over its
+        horizon, or derivatives no sensor gives; ``oracle``: all of it).
     setpoint : ndarray, shape (n + 1,)
         Commanded payload offset (0 except in the offset-tracking scenarios), m.
     disturbance : ndarray, shape (n,)
@@ -53,6 +57,13 @@ class LoopInputs:
         nominal model (``Controller.nominal``) and never reads this; only the oracle, whose
         class is to know the truth, may. The closed loops simulate it through
         :func:`simulated_plant`, the one place that reads it for them.
+    measured_reference : ndarray, shape (3, n + 1)
+        The reference as the motion sensor shows it at the plant instants: row 0
+        ``-z_m + setpoint``, rows 1-2 ``-dz_m/dt``, ``-d2z_m/dt2`` with ``z_m`` and its
+        derivatives the MRU's heave (m), heave rate (m/s) and acceleration (m/s^2)
+        (:func:`ahc_env.envs.episode.measured_heave`). The same layout as ``reference[:3]``:
+        what every causal controller feeds on. With the ideal sensor (the default, ``None``
+        given) it *is* ``reference[:3]`` (a view), so nothing changes bit for bit.
     """
 
     dt_s: float
@@ -63,6 +74,14 @@ class LoopInputs:
     disturbance: np.ndarray
     noise: np.ndarray
     plant: WinchParams
+    measured_reference: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.measured_reference is None:
+            object.__setattr__(self, "measured_reference", self.reference[:3])
+        elif self.measured_reference.shape != (3, self.t_s.size):
+            raise ValueError(f"measured_reference must have shape {(3, self.t_s.size)}, "
+                             f"got {self.measured_reference.shape}")
 
     @property
     def n_steps(self) -> int:
@@ -105,7 +124,8 @@ def bare_reference(net_heave: SampledSignal, dt_s: float, duration_s: float) -> 
 
 def loop_inputs(net_heave: SampledSignal, plant: WinchParams, dt_s: float, duration_s: float,
                 disturbance: np.ndarray | None = None, noise: np.ndarray | None = None,
-                setpoint: np.ndarray | None = None, reference: np.ndarray | None = None) -> LoopInputs:
+                setpoint: np.ndarray | None = None, reference: np.ndarray | None = None,
+                measured: np.ndarray | None = None) -> LoopInputs:
     """Sample a net-heave record (and optional disturbance, noise, setpoint) at the plant step.
 
     Parameters
@@ -123,6 +143,10 @@ def loop_inputs(net_heave: SampledSignal, plant: WinchParams, dt_s: float, durat
     reference : ndarray, optional
         :func:`bare_reference` of ``net_heave`` already evaluated (callers scoring many runs on
         one record share it); it is not modified, and is shared when the setpoint is zero.
+    measured : ndarray, shape (n + 1, 3), optional
+        What the motion sensor shows at the plant instants ``k dt_s``: heave (m), heave rate
+        (m/s), acceleration (m/s^2), as :func:`ahc_env.envs.episode.measured_heave` returns
+        them; it becomes ``measured_reference``. ``None``: the ideal sensor, the exact signals.
     """
     n = int(round(duration_s / dt_s))
     t = np.arange(n + 1) * dt_s
@@ -142,21 +166,46 @@ def loop_inputs(net_heave: SampledSignal, plant: WinchParams, dt_s: float, durat
         reference = bare_reference(net_heave, dt_s, duration_s)
     elif reference.shape != (MAX_DERIVATIVE + 1, n + 1):
         raise ValueError(f"reference must have shape {(MAX_DERIVATIVE + 1, n + 1)}, got {reference.shape}")
-    if np.any(sp != 0.0):
+    offset = bool(np.any(sp != 0.0))
+    if offset:
         reference = reference.copy()
         reference[0] += sp
+    measured_reference = None
+    if measured is not None:
+        m = np.asarray(measured, dtype=float)
+        if m.shape != (n + 1, 3):
+            raise ValueError(f"measured must have shape {(n + 1, 3)} (heave, rate, acceleration at the "
+                             f"plant instants), got {m.shape}")
+        if not np.all(np.isfinite(m)):
+            raise ValueError("measured contains NaN or inf")
+        measured_reference = np.ascontiguousarray(-m.T)
+        if offset:
+            measured_reference[0] += sp
     return LoopInputs(dt_s, t, -reference[0] + sp, reference, sp,
-                      take("disturbance", disturbance, n), take("noise", noise, n + 1), plant)
+                      take("disturbance", disturbance, n), take("noise", noise, n + 1), plant, measured_reference)
 
 
 def episode_loop_inputs(episode: Episode, sim_dt: float, duration_s: float,
                         setpoint: np.ndarray | None = None) -> LoopInputs:
     """:func:`loop_inputs` of an env :class:`Episode`: the very signals the env uses.
 
-    ``sim_dt`` must be the episode's plant step (the env's ``sim_dt``).
+    ``sim_dt`` must be the episode's plant step (the env's ``sim_dt``). Under a non-ideal
+    motion sensor the measured reference is the sensor's output at every plant instant
+    (:func:`episode_measured`).
     """
     return loop_inputs(episode.net_heave, episode.winch, sim_dt, duration_s,
-                       episode.disturbance, episode.noise, setpoint)
+                       episode.disturbance, episode.noise, setpoint,
+                       measured=episode_measured(episode, sim_dt, duration_s))
+
+
+def episode_measured(episode: Episode, dt_s: float, duration_s: float) -> np.ndarray | None:
+    """What the episode's motion sensor shows at the plant instants ``k dt_s``, shape (n + 1, 3)
+    (:func:`ahc_env.envs.episode.measured_heave`); ``None`` for the ideal sensor, whose
+    signals are the exact ones :func:`bare_reference` evaluates already."""
+    if episode.mru_output is None:
+        return None
+    n = int(round(duration_s / dt_s))
+    return measured_heave(episode, np.arange(n + 1) * dt_s)
 
 
 @dataclass(eq=False)

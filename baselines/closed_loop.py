@@ -3,8 +3,11 @@
 One loop, one plant kernel (:func:`ahc_env.plant.step_inplace_nb`, the env's own): at every
 control instant ``t_k`` (every plant step by default, every ``steps_per`` plant steps for a
 sampled law) the law sees the measured state (true ``x_p``, ``dp``, ``zw_dot``; the rope length
-with encoder noise), the reference and its derivatives at ``t_k``, and returns the command held
-until the next control instant, clipped to the command limit. Laws are selected by an integer
+with encoder noise), the reference (and its derivatives) at ``t_k`` as its knowledge class
+allows, and returns the command held until the next control instant, clipped to the command
+limit. The causal laws (PD, LQI) track the reference as the motion sensor shows it
+(``LoopInputs.measured_reference``); the SMC with exact derivatives, classed ``preview``, reads
+the true ``LoopInputs.reference`` (no sensor gives its third and fourth derivatives). Laws are selected by an integer
 so the loop compiles once and its machine code is cached on disk.
 
 Each law reads one flat float64 vector of law parameters (``law_params``), designed by its
@@ -142,8 +145,10 @@ def run_law(law: int, law_params: np.ndarray, inputs: LoopInputs, reference: np.
     inputs : LoopInputs
         The run; its true plant is simulated (through :func:`baselines.base.simulated_plant`).
     reference : ndarray, optional
-        Replaces ``inputs.reference`` (shape (5, n + 1)), e.g. by numerically differentiated
-        derivatives.
+        The reference rows the law reads (shape (k, n + 1); the SMC needs k = 5, the others
+        k >= 1), e.g. numerically differentiated derivatives. Default: what the law's class may
+        see, ``inputs.measured_reference`` for PD and LQI (causal), ``inputs.reference`` (the
+        truth's exact derivatives) for the SMC (preview).
     command_limit : float
         ``|u| <= command_limit``.
     steps_per : int
@@ -157,7 +162,12 @@ def run_law(law: int, law_params: np.ndarray, inputs: LoopInputs, reference: np.
         raise ValueError(f"law_params must have shape ({_LAW_SIZES[law]},) for law {law}, got {law_params.shape}")
     if int(steps_per) != steps_per or steps_per < 1:
         raise ValueError(f"steps_per must be an integer >= 1, got {steps_per!r}")
-    ref = np.ascontiguousarray(inputs.reference if reference is None else reference)
+    if reference is None:
+        reference = inputs.reference if law == LAW_SMC else inputs.measured_reference
+    ref = np.ascontiguousarray(reference, dtype=np.float64)
+    rows = SMC_N_ROWS if law == LAW_SMC else 1
+    if ref.ndim != 2 or ref.shape[0] < rows or ref.shape[1] != inputs.t_s.size:
+        raise ValueError(f"reference must have shape (>= {rows}, {inputs.t_s.size}) for law {law}, got {ref.shape}")
     n = inputs.n_steps
     rope, command, swash = np.empty(n + 1), np.empty(n + 1), np.empty(n + 1)
     plant = simulated_plant(inputs)

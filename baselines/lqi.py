@@ -50,7 +50,8 @@ def lqi_gain(config: LQIConfig = LQIConfig(), model: WinchParams = WinchParams()
 
 class LQIController(Controller):
     """The paper's LQI; its gain ``K`` is designed at construction on ``nominal`` (the true
-    plant of a run is simulated, never read)."""
+    plant of a run is simulated, never read). Causal: its integrator runs on the reference as
+    the motion sensor shows it (``LoopInputs.measured_reference``)."""
 
     name = "lqi"
     knowledge = "causal"

@@ -20,6 +20,13 @@ The reference ``r = -z_winch + setpoint`` is previewed, ``r_j = r(t + j Ts)`` (k
 ``"preview"``, ``preview_s = Np Ts``), or held at its present value ``r_j = r(t)`` (``"causal"``).
 Near the end of the record the preview holds the last sample.
 
+What each sees. The causal MPC holds the reference *as the motion sensor shows it*
+(``LoopInputs.measured_reference[0]``: under ``mru="realistic"`` the MRU's heave, never the
+truth). The previewing MPC reads only future samples ``r(t + j Ts)``, ``j >= 1`` (its present
+reference never enters its QP: the state carries the present, the rope through the encoder),
+and those are the true future, which is what its ``preview`` class means
+(``LoopInputs.reference``).
+
 The swash equation is decoupled (``x_p' = (u - x_p) / Tw``) and, within a held step, ``x_p``
 moves monotonically between its sample values, so ``|x_p,j| <= L`` at the samples keeps the
 plant off its end stops between them too: the linear prediction is then exact.
@@ -401,8 +408,10 @@ class MPCController(Controller):
         status = np.zeros(n_mpc, dtype=np.int64)
         n_active = np.zeros(n_mpc, dtype=np.int64)
         pred_viol = np.zeros(n_mpc)
+        # Preview: the true future (its class); causal: the reference the motion sensor shows.
+        ref = inputs.reference[0] if cfg.preview else inputs.measured_reference[0]
         plant_viol = simulate_mpc_nb(
-            np.ascontiguousarray(inputs.reference[0]), np.ascontiguousarray(inputs.noise),
+            np.ascontiguousarray(ref), np.ascontiguousarray(inputs.noise),
             np.ascontiguousarray(inputs.disturbance), steps_per, cfg.Np, cfg.preview,
             qp.Fx, qp.Fr, qp.r_weight, qp.J, qp.G, qp.Gt, qp.h0, qp.hx, plant.swash_limit,
             command, swash, rope, solve_ns, iters, status, n_active, pred_viol, plant.coef,

@@ -1,6 +1,9 @@
 """The physical-limit oracle: the best any controller can do on a record (SPEC section 5).
 
 The oracle knows the whole record in advance (``knowledge = "oracle"``) and the plant exactly.
+It is the one policy that reads the true signals: the true net heave ``LoopInputs.z_winch`` (and
+the true plant ``LoopInputs.plant``), never the motion sensor's ``measured_reference``, so the
+sensor model (``mru=``) does not change its score: it stays the limit on the same sea.
 It solves one large sparse convex QP over the record and plays the optimal command back through
 the real plant kernel.
 
@@ -379,9 +382,11 @@ class OracleController(Controller):
     """Full-preview optimum on a record under the plant's limits (the physical limit).
 
     The one policy classed ``oracle``, and so the one allowed to read the truth: it designs its
-    QP on each run's true plant ``inputs.plant`` (and knows the whole record, disturbance
-    included). Every other controller designs on its ``nominal`` model; this one has none
-    (the base class's default is unused).
+    QP on each run's true plant ``inputs.plant`` and compensates the true net heave
+    ``inputs.z_winch`` (it knows the whole record, disturbance included, and never looks at the
+    motion sensor's ``inputs.measured_reference``). Every other controller designs on its
+    ``nominal`` model and sees the heave as its class allows; this one has none (the base
+    class's default is unused).
 
     Parameters
     ----------

@@ -70,7 +70,8 @@ class PDController(Controller):
     """The paper's PD, continuous time, run at the plant step (1 kHz in the study setup).
 
     Its law uses no model; ``nominal`` is only the model of its loop analysis
-    (:meth:`loop_analysis`).
+    (:meth:`loop_analysis`). Causal: it tracks the reference as the motion sensor shows it
+    (``LoopInputs.measured_reference``, the MRU's heave under ``mru="realistic"``).
     """
 
     name = "pd"

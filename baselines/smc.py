@@ -12,6 +12,13 @@ finite differences instead of exactly from its spectrum, the practical caveat th
 raises: the reference is known only as samples every ``fd_sample_s`` (0.1 s, the record's
 step), linearly interpolated between them as a Simulink "From Workspace" block does, and
 differentiated at the plant step.
+
+What each variant sees. ``smc`` and ``smc-eq37`` need the reference's derivatives up to the
+fourth, which no motion sensor gives (an MRU shows heave, rate and acceleration): they are
+classed ``preview`` and read the true ``LoopInputs.reference`` whatever the sensor, as a
+controller with a perfect short-horizon motion predictor would. ``smc-fd`` is causal: it
+differentiates the heave the motion sensor shows (``LoopInputs.measured_reference[0]``), so
+under ``mru="realistic"`` it differentiates the MRU's output, as a real SMC would.
 """
 
 from __future__ import annotations
@@ -74,8 +81,9 @@ class SMCController(Controller):
     """Model-based SMC; see the module docstring for the variants.
 
     With exact derivatives it is classed ``preview``: no sensor measures the reference's third
-    and fourth derivatives, so a real vessel needs a motion predictor to supply them. The
-    finite-difference variant uses only the record's samples up to now: ``causal``. The model
+    and fourth derivatives, so a real vessel needs a motion predictor to supply them; it reads
+    the true reference. The finite-difference variant uses only the measured heave's samples up
+    to now (``LoopInputs.measured_reference``): ``causal``. The model
     rows ``C A^i`` and the divisor ``C A^3 B`` come from ``nominal``, never from a run's plant.
     """
 
@@ -93,5 +101,6 @@ class SMCController(Controller):
     def run(self, inputs: LoopInputs) -> LoopHistory:
         reference = None
         if self.config.derivatives == "finite-difference":
-            reference = finite_difference_derivatives(inputs.reference[0], inputs.dt_s, self.config.fd_sample_s)
+            reference = finite_difference_derivatives(inputs.measured_reference[0], inputs.dt_s,
+                                                      self.config.fd_sample_s)
         return run_law(LAW_SMC, self.law_params, inputs, reference, self.config.command_limit)

@@ -3,15 +3,20 @@
 Composite score
 ---------------
 A policy's **composite score** is the mean, over the scenarios of the suite
-(:data:`eval.suite.SUITE`: the three sea states, disturbance, two noise levels, three offsets
-and six robustness conditions, each weighted equally), of its heave compensation (%) floored
-at 0: a policy that moves the payload more than doing nothing scores 0 in that scenario, not
--300, so one catastrophic scenario costs at most 1/15 of the range instead of swamping the rest.
+(:data:`eval.suite.SUITE`, v2: the three sea states, disturbance, two noise levels, three offsets
+and six robustness conditions of v1, and the six "real sensors and hard seas" scenarios, each
+weighted equally), of its heave compensation (%) floored at 0: a policy that moves the payload
+more than doing nothing scores 0 in that scenario, not -300, so one catastrophic scenario costs
+at most 1/21 of the range instead of swamping the rest. Beside the composite over all
+(``composite_pct``) the ranking shows it over the 15 of suite v1
+(``composite_paper_pct``, :data:`eval.scenarios.PAPER_SCENARIOS`; what a v1 leaderboard called
+its composite, so old and new rows compare on it) and over the 6 added in v2
+(``composite_hard_pct``, :data:`eval.scenarios.HARD_SCENARIOS`).
 The plain mean is shown beside it (``mean_pct``). Scores are averaged over the seeds stored
 for a scenario. Only rows at the standard conditions count (no ``--hs/--tp/--heading/
 --payload-mass`` override) and at one scored duration (the longest stored, normally 1000 s).
-A policy is ranked only if it has every scenario of the suite; others are listed with their
-partial score and no rank. Ranks are within a knowledge class (``causal``, ``preview``,
+A policy is ranked only if it has every scenario of the suite (all 21); others are listed with
+their partial score and no rank (rows of a v1 run: their 15-scenario composite). Ranks are within a knowledge class (``causal``, ``preview``,
 ``oracle``): a causal policy and a preview policy are not rivals. ``gap_to_oracle_pp`` is the
 oracle's composite minus the policy's, in percentage points: how far it is from the physical
 limit on the same records.
@@ -32,7 +37,7 @@ import ahc_env
 import baselines
 from ahc_env.policy import KNOWLEDGE
 from eval.paper import PAPER_COMPENSATION_PCT, TABLE_LABELS
-from eval.scenarios import SCENARIOS, SEA_STATE_SCENARIOS
+from eval.scenarios import HARD_SCENARIOS, PAPER_SCENARIOS, SCENARIOS, SEA_STATE_SCENARIOS, SUITE_VERSION
 
 #: Scenarios of the composite score (every named scenario).
 COMPOSITE_SCENARIOS = tuple(SCENARIOS)
@@ -42,7 +47,7 @@ ROBUSTNESS = ("payload-500", "payload-2000", "friction-low", "friction-high", "b
 
 #: Columns of the ranking, in order.
 RANKING_COLUMNS = ("rank", "policy", "knowledge", "preview_s", "control_dt", "composite_pct", "gap_to_oracle_pp",
-                   "mean_pct", "sea_states_pct", "robustness_pct", "worst_scenario", "worst_pct", "scenarios",
+                   "composite_paper_pct", "composite_hard_pct", "mean_pct", "sea_states_pct", "robustness_pct", "worst_scenario", "worst_pct", "scenarios",
                    "agent_sha256")
 #: Columns of the per-run leaderboard rows as printed (JSON/CSV; the table drops the last 5), in
 #: order (the database's columns are :data:`eval.db.RUN_COLUMNS`).
@@ -67,6 +72,14 @@ def standard_rows(rows: Sequence[dict[str, Any]], duration_s: float | None = Non
     if duration_s is None:
         duration_s = max(float(r["duration_s"]) for r in std)
     return [r for r in std if abs(float(r["duration_s"]) - duration_s) < 1e-9], duration_s
+
+
+def _group_composite(scores: dict[str, float], have: Sequence[str], group: Sequence[str]) -> float | None:
+    """The composite over ``group`` (floored at 0), only where the policy has all of it there
+    and ``group`` lies within the ranked scenarios (a partial group would not compare)."""
+    if not all(s in have for s in group):
+        return None
+    return _mean(max(0.0, scores[s]) for s in group)
 
 
 def per_scenario(rows: Sequence[dict[str, Any]], key: str = "heave_compensation_pct") -> dict[str, dict[str, float]]:
@@ -101,7 +114,10 @@ def ranking(rows: Sequence[dict[str, Any]], scenarios: Sequence[str] = COMPOSITE
         out.append({
             "rank": None, "policy": policy, "knowledge": m["knowledge"], "preview_s": m["preview_s"],
             "control_dt": m["control_dt"], "composite_pct": _mean(max(0.0, scores[s]) for s in have),
-            "gap_to_oracle_pp": None, "mean_pct": _mean(scores[s] for s in have),
+            "gap_to_oracle_pp": None,
+            "composite_paper_pct": _group_composite(scores, have, PAPER_SCENARIOS),
+            "composite_hard_pct": _group_composite(scores, have, HARD_SCENARIOS),
+            "mean_pct": _mean(scores[s] for s in have),
             "sea_states_pct": _mean(scores[s] for s in have if base_name(s) in SEA_STATE_SCENARIOS),
             "robustness_pct": _mean(scores[s] for s in have if base_name(s) not in SEA_STATE_SCENARIOS),
             "worst_scenario": worst, "worst_pct": scores[worst],
@@ -308,7 +324,9 @@ def suite_tables(rows: Sequence[dict[str, Any]], scenarios: Sequence[str] | None
     for title, names, extra in (
             ("Disturbance and sensor noise (heave compensation %)", DISTURBANCE_NOISE,
              [("noise-high", "saturation_fraction")]),
-            ("Robustness: payload mass, friction, bulk modulus (heave compensation %)", ROBUSTNESS, [])):
+            ("Robustness: payload mass, friction, bulk modulus (heave compensation %)", ROBUSTNESS, []),
+            ("Suite v2: real sensors (realistic MRU) and hard seas (heave compensation %)", HARD_SCENARIOS,
+             [("beam-saturation", "saturation_fraction")])):
         cols = [s for s in names if s in present]
         if cols:
             matrix = scenario_matrix(rows, cols, extra=[e for e in extra if e[0] in present])
@@ -326,7 +344,7 @@ def markdown_report(suite: Any, figures: Sequence[str] = (), db_path: str | None
     rows = suite.rows()
     first = suite.records[0].prepared if suite.records else None
     lines = ["# ahc-eval report", ""]
-    lines.append(f"- suite id `{suite.suite_id}`, ahc-gym {ahc_env.__version__}")
+    lines.append(f"- suite id `{suite.suite_id}` (suite v{SUITE_VERSION}), ahc-gym {ahc_env.__version__}")
     if first is not None:
         lines.append(f"- evaluation seed {first.seed}, scored {first.window[0]:g}-{first.window[1]:g} s "
                      f"({first.scored_s:g} s) at the 1 ms plant step"
@@ -344,9 +362,12 @@ def markdown_report(suite: Any, figures: Sequence[str] = (), db_path: str | None
     head = headline(rank, rows, overrides=True)
     if head:
         lines += [f"**{head}**", ""]
-    lines += ["Composite score: the mean over the scenarios run (each weighted equally; the leaderboard "
-              "ranks only policies with all 15) of the heave compensation (%) floored at 0, so a scenario a "
-              "policy makes worse than doing nothing counts 0; `mean_pct` is the plain mean. In the offset "
+    lines += [f"Composite score: the mean over the scenarios run (each weighted equally; the leaderboard "
+              f"ranks only policies with all {len(COMPOSITE_SCENARIOS)} of suite v{SUITE_VERSION}) of the heave "
+              "compensation (%) floored at 0, so a scenario a policy makes worse than doing nothing counts 0; "
+              f"`composite_paper_pct` is the same over the {len(PAPER_SCENARIOS)} scenarios of suite v1 (the "
+              f"paper's conditions and robustness set), `composite_hard_pct` over the {len(HARD_SCENARIOS)} "
+              "added in v2 (realistic MRU, swell, short-crested and saturating seas); `mean_pct` is the plain mean. In the offset "
               "scenarios the compensated motion is the payload's deviation from the commanded position. "
               "`gap_to_oracle_pp`: the oracle's composite minus the policy's.", ""]
     for title, trows, cols in suite_tables(rows, names):

@@ -1,7 +1,13 @@
 """The named, versioned, seeded scenarios every policy is scored on.
 
-A scenario fixes the sea, the vessel heading, the winch, the disturbance, the sensor noise and
-an optional payload offset; its seed fixes the realisation. Evaluation seeds live in their own
+A scenario fixes the sea, the vessel heading, the winch, the disturbance, the sensor noise, the
+motion sensor and an optional payload offset; its seed fixes the realisation.
+
+Suite versions. v1 (:data:`PAPER_SCENARIOS`): the paper's three seas, disturbance, noise and
+offsets and six robustness conditions, 15 scenarios. v2 (:data:`SUITE_VERSION`) adds
+:data:`HARD_SCENARIOS`, "real sensors and hard seas": the realistic MRU (``mru="realistic"``),
+a long swell, short-crested waves and seas that saturate the swash. The 15 are unchanged (same
+conditions, same version, same results bit for bit), so rows of a v1 run stay comparable. Evaluation seeds live in their own
 ``SeedSequence`` space (:data:`EVAL_ENTROPY`), apart from the seeds ``reset(seed=...)`` gives
 training episodes, so no training episode replays an evaluation sea.
 """
@@ -104,10 +110,30 @@ def _build() -> dict[str, Scenario]:
         Scenario("bulk-high", "moderate, oil bulk modulus +30%",
                  {"sea_state": "moderate", "winch": {"bulk_modulus_pa": 1.3 * 1.8e9}}),
     ]
+    s += [
+        Scenario("mru-moderate", "moderate, heave from the realistic MRU (causal policies see the sensor)",
+                 {"sea_state": "moderate", "mru": "realistic"}),
+        Scenario("mru-rough", "rough, heave from the realistic MRU",
+                 {"sea_state": "rough", "mru": "realistic"}),
+        Scenario("swell", "swell Hs 2.5 m, Tp 16 s, 135 deg, realistic MRU",
+                 {"sea_state": {"Hs": 2.5, "Tp": 16.0}, "mru": "realistic"}),
+        Scenario("short-crested", "moderate, short-crested (cos-2s spreading, s 10), realistic MRU",
+                 {"sea_state": "moderate", "spreading_s": 10.0, "mru": "realistic"}),
+        Scenario("beam-saturation", "Hs 5 m, Tp 10.5 s, 100 deg: roll drives the swash to its stops",
+                 {"sea_state": {"Hs": 5.0, "Tp": 10.5}, "heading_deg": 100.0}),
+        Scenario("rough-beam", "rough, beam sea (90 deg)", {"sea_state": "rough", "heading_deg": 90.0}),
+    ]
     return {sc.name: sc for sc in s}
 
 
+#: Version of the suite (the set of named scenarios): 1 had the 15 of :data:`PAPER_SCENARIOS`,
+#: 2 adds the 6 of :data:`HARD_SCENARIOS`.
+SUITE_VERSION = 2
 SCENARIOS: dict[str, Scenario] = _build()
+#: Suite v1: the paper's conditions and the robustness set (15 scenarios).
+PAPER_SCENARIOS = tuple(SCENARIOS)[:15]
+#: Added in suite v2: real sensors and hard seas (6 scenarios).
+HARD_SCENARIOS = tuple(SCENARIOS)[15:]
 #: The paper's three sea states, in table order.
 SEA_STATE_SCENARIOS = ("slight", "moderate", "rough")
 

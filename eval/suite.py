@@ -5,7 +5,9 @@ per scenario here and shared:
 
 - scenarios with the same sea, heading and seed (moderate, disturbance, noise, payload,
   friction, bulk...) share one vessel-motion record (cached by :mod:`ahc_env.envs.episode`)
-  and one evaluation of the 1 ms reference;
+  and one evaluation of the 1 ms reference; under a non-ideal motion sensor (``mru=``) each
+  scenario also samples what the sensor shows at every plant instant, the causal controllers'
+  measured reference (:attr:`baselines.base.LoopInputs.measured_reference`);
 - each run goes through :mod:`eval.runners` (classical controllers' compiled loop on the
   scenario's :class:`~baselines.base.LoopInputs`, learned policies through the env core) and is
   scored by :func:`eval.metrics.run_metrics` (SPEC section 3, window
@@ -28,7 +30,7 @@ import numpy as np
 
 from ahc_env.envs.episode import Episode
 from ahc_env.metrics import SCORED_S
-from baselines.base import LoopInputs, bare_reference, loop_inputs
+from baselines.base import LoopInputs, bare_reference, episode_measured, loop_inputs
 from eval.parallel import Worker, can_fork
 from eval.policies import PolicyEntry, check_policy_spaces, resolve_policy
 from eval.runners import Prepared, RunRecord, run_controller, run_learned
@@ -63,7 +65,8 @@ class ReferenceCache:
     def inputs(self, episode: Episode, dt_s: float, duration_s: float) -> LoopInputs:
         n = int(round(duration_s / dt_s))
         return loop_inputs(episode.net_heave, episode.winch, dt_s, duration_s, episode.disturbance,
-                           episode.noise, episode.setpoint, reference=self.reference(episode, dt_s, n))
+                           episode.noise, episode.setpoint, reference=self.reference(episode, dt_s, n),
+                           measured=episode_measured(episode, dt_s, duration_s))
 
 
 def resolve_scenarios(names: Iterable[str] | None = None, **overrides: Any) -> list[Scenario]:
