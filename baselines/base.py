@@ -10,9 +10,9 @@ derivatives, the previewed reference). They get it through one documented channe
 :class:`LoopInputs`, the exogenous signals of a run sampled at the plant step, handed to
 ``run(inputs) -> LoopHistory``. Its ``measured_reference`` is the reference as the motion
 sensor (MRU) shows it, what a causal controller feeds on; ``reference`` is the truth's, for the
-preview and oracle classes only (and for the simulation and the metric). ``run`` integrates the same plant kernel as the env
-(:func:`ahc_env.plant.step_inplace_nb`), in compiled code, so a 1 kHz controller scores a
-1000 s record in milliseconds.
+preview and oracle classes only (and for the simulation and the metric). ``run`` integrates the
+same plant kernel as the env (:func:`ahc_env.plant.step_inplace_nb`), in compiled code, so a
+1 kHz controller scores a 1000 s record in milliseconds.
 """
 
 from __future__ import annotations

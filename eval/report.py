@@ -16,8 +16,9 @@ The plain mean is shown beside it (``mean_pct``). Scores are averaged over the s
 for a scenario. Only rows at the standard conditions count (no ``--hs/--tp/--heading/
 --payload-mass`` override) and at one scored duration (the longest stored, normally 1000 s).
 A policy is ranked only if it has every scenario of the suite (all 21); others are listed with
-their partial score and no rank (rows of a v1 run: their 15-scenario composite). Ranks are within a knowledge class (``causal``, ``preview``,
-``oracle``): a causal policy and a preview policy are not rivals. ``gap_to_oracle_pp`` is the
+their partial score and no rank (rows of a v1 run: their 15-scenario composite). Ranks are
+within a knowledge class (``causal``, ``preview``, ``oracle``): a causal policy and a preview
+policy are not rivals. ``gap_to_oracle_pp`` is the
 oracle's composite minus the policy's, in percentage points: how far it is from the physical
 limit on the same records.
 """
@@ -47,8 +48,8 @@ ROBUSTNESS = ("payload-500", "payload-2000", "friction-low", "friction-high", "b
 
 #: Columns of the ranking, in order.
 RANKING_COLUMNS = ("rank", "policy", "knowledge", "preview_s", "control_dt", "composite_pct", "gap_to_oracle_pp",
-                   "composite_paper_pct", "composite_hard_pct", "mean_pct", "sea_states_pct", "robustness_pct", "worst_scenario", "worst_pct", "scenarios",
-                   "agent_sha256")
+                   "composite_paper_pct", "composite_hard_pct", "mean_pct", "sea_states_pct", "robustness_pct",
+                   "worst_scenario", "worst_pct", "scenarios", "agent_sha256")
 #: Columns of the per-run leaderboard rows as printed (JSON/CSV; the table drops the last 5), in
 #: order (the database's columns are :data:`eval.db.RUN_COLUMNS`).
 RUN_TABLE_COLUMNS = ("policy", "knowledge", "preview_s", "control_dt", "scenario", "seed", "duration_s",
@@ -119,7 +120,10 @@ def ranking(rows: Sequence[dict[str, Any]], scenarios: Sequence[str] = COMPOSITE
             "composite_hard_pct": _group_composite(scores, have, HARD_SCENARIOS),
             "mean_pct": _mean(scores[s] for s in have),
             "sea_states_pct": _mean(scores[s] for s in have if base_name(s) in SEA_STATE_SCENARIOS),
-            "robustness_pct": _mean(scores[s] for s in have if base_name(s) not in SEA_STATE_SCENARIOS),
+            # v1's twelve conditions beyond the sea states (the v2 six have composite_hard_pct),
+            # so the column compares with a v1 leaderboard's
+            "robustness_pct": _mean(scores[s] for s in have if base_name(s) in PAPER_SCENARIOS
+                                    and base_name(s) not in SEA_STATE_SCENARIOS),
             "worst_scenario": worst, "worst_pct": scores[worst],
             "scenarios": f"{len(have)}/{len(suite)}", "complete": len(have) == len(suite),
             "agent_sha256": (m.get("agent_sha256") or "")[:12] or None, "duration_s": duration_s,
@@ -367,7 +371,8 @@ def markdown_report(suite: Any, figures: Sequence[str] = (), db_path: str | None
               "compensation (%) floored at 0, so a scenario a policy makes worse than doing nothing counts 0; "
               f"`composite_paper_pct` is the same over the {len(PAPER_SCENARIOS)} scenarios of suite v1 (the "
               f"paper's conditions and robustness set), `composite_hard_pct` over the {len(HARD_SCENARIOS)} "
-              "added in v2 (realistic MRU, swell, short-crested and saturating seas); `mean_pct` is the plain mean. In the offset "
+              "added in v2 (realistic MRU, swell, short-crested and saturating seas); `mean_pct` is the plain "
+              "mean. In the offset "
               "scenarios the compensated motion is the payload's deviation from the commanded position. "
               "`gap_to_oracle_pp`: the oracle's composite minus the policy's.", ""]
     for title, trows, cols in suite_tables(rows, names):

@@ -7,9 +7,11 @@ Suite versions. v1 (:data:`PAPER_SCENARIOS`): the paper's three seas, disturbanc
 offsets and six robustness conditions, 15 scenarios. v2 (:data:`SUITE_VERSION`) adds
 :data:`HARD_SCENARIOS`, "real sensors and hard seas": the realistic MRU (``mru="realistic"``),
 a long swell, short-crested waves and seas that saturate the swash. The 15 are unchanged (same
-conditions, same version, same results bit for bit), so rows of a v1 run stay comparable. Evaluation seeds live in their own
-``SeedSequence`` space (:data:`EVAL_ENTROPY`), apart from the seeds ``reset(seed=...)`` gives
-training episodes, so no training episode replays an evaluation sea.
+conditions, same version, same results bit for bit), so rows of a v1 run stay comparable.
+
+Evaluation seeds live in their own ``SeedSequence`` space (:data:`EVAL_ENTROPY`), apart from the
+seeds ``reset(seed=...)`` gives training episodes, so no training episode replays an evaluation
+sea.
 """
 
 from __future__ import annotations

@@ -43,7 +43,10 @@ MODULES = {"simulate_law_nb": baselines.closed_loop, "simulate_mpc_nb": baseline
 REFERENCE_ARG = {"simulate_law_nb": "ref", "simulate_mpc_nb": "ref"}
 OUTPUT_ARGS = {"rope", "command", "swash", "solve_ns", "iters", "status", "n_active", "pred_viol"}
 CAUSAL = [n for n in baselines.NAMES if baselines.make(n).knowledge == "causal"]
-PREVIEW = [n for n in baselines.NAMES if baselines.make(n).knowledge == "preview"]
+# The controllers whose closed loop is one of MODULES' (a new controller with its own compiled
+# loop is still covered by the reads of the truth, check 1).
+LOOP_CAUSAL = ["pd", "lqi", "mpc-causal", "smc-fd"]
+LOOP_PREVIEW = ["mpc", "mpc-tuned", "smc", "smc-eq37"]
 
 
 def _config(mru: str, setpoint: bool = False) -> AHCConfig:
@@ -127,13 +130,24 @@ def test_realistic_sensor_differs_from_truth(realistic):
     assert 1e-4 < err.max() < 0.3 * np.abs(inputs.z_winch).max()
 
 
+def test_the_loops_lists_are_the_registry():
+    assert set(LOOP_CAUSAL) <= set(CAUSAL)
+    assert all(baselines.make(n).knowledge == "preview" for n in LOOP_PREVIEW)
+
+
 @pytest.mark.parametrize("name", CAUSAL)
-def test_causal_controllers_never_receive_the_true_heave(name, realistic, recorder):
+def test_causal_controllers_never_read_the_true_reference(name, realistic):
     inputs, _ = realistic
     w = watched(inputs)
-    start = len(recorder)
     baselines.make(name).run(w)
     assert w.reads == [], f"{name} read the true reference at {w.reads}"
+
+
+@pytest.mark.parametrize("name", LOOP_CAUSAL)
+def test_causal_loops_never_receive_the_true_heave(name, realistic, recorder):
+    inputs, _ = realistic
+    start = len(recorder)
+    baselines.make(name).run(inputs)
     calls = recorder[start:]
     assert calls, f"{name} ran no recorded compiled loop"
     truth = _truth_rows(inputs)
@@ -148,7 +162,7 @@ def test_causal_controllers_never_receive_the_true_heave(name, realistic, record
         assert np.array_equal(got, expected), f"{name} does not track the measured heave"
 
 
-@pytest.mark.parametrize("name", PREVIEW)
+@pytest.mark.parametrize("name", LOOP_PREVIEW)
 def test_preview_controllers_read_the_true_reference(name, realistic, recorder):
     inputs, _ = realistic
     start = len(recorder)
@@ -167,7 +181,7 @@ def test_sensor_moves_causal_scores_only(realistic, ideal):
     for name in CAUSAL:
         a, b = baselines.make(name).run(real), baselines.make(name).run(ide)
         assert not np.array_equal(a.rope, b.rope), f"{name} ignores the sensor"
-    for name in PREVIEW:
+    for name in LOOP_PREVIEW:
         a, b = baselines.make(name).run(real), baselines.make(name).run(ide)
         assert np.array_equal(a.rope, b.rope) and np.array_equal(a.command, b.command), name
     oracle = OracleController(OracleConfig(window_s=(5.0, EPISODE_S)))

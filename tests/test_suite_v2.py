@@ -105,6 +105,8 @@ def test_ranking_shows_the_three_composites():
     assert by["full"]["composite_pct"] == pytest.approx(sum(floored.values()) / 21)
     assert by["full"]["composite_paper_pct"] == pytest.approx(sum(floored[s] for s in V1) / 15)
     assert by["full"]["composite_hard_pct"] == pytest.approx(sum(floored[s] for s in V2) / 6)
+    # robustness_pct stays v1's twelve conditions beyond the sea states (raw, not floored)
+    assert by["full"]["robustness_pct"] == pytest.approx(sum(full[s] for s in V1[3:]) / 12)
     assert by["full"]["rank"] == 1 and by["full"]["scenarios"] == "21/21"
     assert by["full"]["gap_to_oracle_pp"] == pytest.approx(99.0 - by["full"]["composite_pct"])
     # A v1 run: its 15-scenario composite, comparable with the new rows' composite_paper_pct; no rank.
