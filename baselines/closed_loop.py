@@ -7,8 +7,8 @@ with encoder noise), the reference (and its derivatives) at ``t_k`` as its knowl
 allows, and returns the command held until the next control instant, clipped to the command
 limit. The causal laws (PD, LQI) track the reference as the motion sensor shows it
 (``LoopInputs.measured_reference``); the SMC with exact derivatives, classed ``preview``, reads
-the true ``LoopInputs.reference`` (no sensor gives its third and fourth derivatives). Laws are selected by an integer
-so the loop compiles once and its machine code is cached on disk.
+the true ``LoopInputs.reference`` (no sensor gives its third and fourth derivatives). Laws are
+selected by an integer so the loop compiles once and its machine code is cached on disk.
 
 Each law reads one flat float64 vector of law parameters (``law_params``), designed by its
 controller on the controller's nominal model; the layouts are the constants below.
