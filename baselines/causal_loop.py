@@ -176,7 +176,7 @@ def empty_mpc_args() -> tuple:
 
 def check_finite_inputs(inputs) -> None:
     """Raise ``ValueError`` if a measurement the controller reads is NaN or inf."""
-    for name, arr in (("reference", inputs.reference[:3]), ("setpoint", inputs.setpoint),
+    for name, arr in (("measured_reference", inputs.measured_reference), ("setpoint", inputs.setpoint),
                       ("noise", inputs.noise), ("disturbance", inputs.disturbance)):
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"inputs.{name} contains NaN or inf; the causal controllers need finite "
@@ -198,7 +198,7 @@ def run_causal(law: int, ff: np.ndarray, inputs: LoopInputs, control_dt: float, 
     kf_gain = float(kalman) if kalman is not None else 0.0
     K, Kf = lq if lq is not None else (np.zeros(4), np.zeros(max(horizon, 1)))
     mpc_args = mpc if mpc is not None else empty_mpc_args()
-    fits = causal_loop(law, steps_per, np.ascontiguousarray(inputs.reference), inputs.setpoint, inputs.noise,
+    fits = causal_loop(law, steps_per, np.ascontiguousarray(inputs.measured_reference), inputs.setpoint, inputs.noise,
                        inputs.disturbance, plant_coef, float(command_limit), np.ascontiguousarray(ff, dtype=float),
                        int(n_fit), int(refit_every), np.zeros(order), np.zeros(window), int(horizon),
                        float(inputs.dt_s), kf_gain,

@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from eval.cli import main
+from eval.suite import SUITE
 
 ROOT = Path(__file__).resolve().parents[1]
 REQUIRED = {"policy", "scenario", "seed", "heave_compensation_pct"}
@@ -74,7 +75,7 @@ def test_leaderboard_formats(suite_db, capsys):
     assert main(["leaderboard", "--db", str(db), "--format", "json", "--view", "ranking"]) == 0
     ranked = json.loads(capsys.readouterr().out)
     assert [r["policy"] for r in ranked if r["knowledge"] == "oracle"] == ["oracle"]
-    assert all(r["scenarios"] == "4/15" and r["rank"] is None for r in ranked)  # a partial suite is not ranked
+    assert all(r["scenarios"] == f"4/{len(SUITE)}" and r["rank"] is None for r in ranked)  # a partial suite is not ranked
 
     assert main(["leaderboard", "--db", str(db)]) == 0
     assert "Leaderboard" in capsys.readouterr().out

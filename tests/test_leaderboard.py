@@ -309,6 +309,7 @@ def test_ranking_is_within_class_with_the_gap_to_the_oracle():
             + _rank_rows("w", "causal", 80.0, [s for s in SCENARIOS if s != "slight"])
             + _rank_rows("w", "causal", -200.0, ["slight"]) + _rank_rows("mpc", "preview", 92.0, preview_s=1.0))
     ranked = report.ranking(rows)
+    n = len(SCENARIOS)
     got = [(r["policy"], r["knowledge"], r["rank"]) for r in ranked]
     assert got == [("b", "causal", 1), ("a", "causal", 2), ("w", "causal", 3), ("partial", "causal", None),
                    ("m", "preview", 1), ("mpc", "preview", 2), ("o", "oracle", 1)]
@@ -316,13 +317,13 @@ def test_ranking_is_within_class_with_the_gap_to_the_oracle():
     assert by["a"]["composite_pct"] == pytest.approx(90.0)  # the override and the short run do not count
     assert by["b"]["gap_to_oracle_pp"] == pytest.approx(4.0)
     # A scenario worse than doing nothing counts 0 in the composite, its raw value in the mean.
-    assert by["w"]["composite_pct"] == pytest.approx(80.0 * 14 / 15)
-    assert by["w"]["mean_pct"] == pytest.approx((80.0 * 14 - 200.0) / 15)
+    assert by["w"]["composite_pct"] == pytest.approx(80.0 * (n - 1) / n)
+    assert by["w"]["mean_pct"] == pytest.approx((80.0 * (n - 1) - 200.0) / n)
     assert (by["w"]["worst_scenario"], by["w"]["worst_pct"]) == ("slight", -200.0)
-    assert by["partial"]["gap_to_oracle_pp"] is None and by["partial"]["scenarios"] == "1/15"
+    assert by["partial"]["gap_to_oracle_pp"] is None and by["partial"]["scenarios"] == f"1/{n}"
     assert "b (95.00%) beats the best preview policy m" in report.headline(ranked)
-    assert "Causal agent b (95.00%) against the paper's preview MPC (92.00%, 1 s preview): better in 15 of 15" \
-        in report.headline(ranked, rows)
+    assert (f"Causal agent b (95.00%) against the paper's preview MPC (92.00%, 1 s preview): better in {n} of {n}"
+            in report.headline(ranked, rows))
 
 
 # --------------------------------------------------------------------------- policies
