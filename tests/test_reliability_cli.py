@@ -27,7 +27,7 @@ from eval.db import open_db
 from eval.policies import resolve_policy
 from eval.runners import estimated_suite_bytes
 from eval.scenarios import get_scenario
-from eval.suite import run_one, run_suite
+from eval.suite import SUITE, run_one, run_suite
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = ROOT / "train" / "agents"
@@ -331,7 +331,7 @@ def test_a_duration_that_cannot_fit_memory_is_refused_up_front(tmp_path, capsys,
     # the suite's 1 ms signals beyond this machine's memory (here: a 2 GiB machine)
     monkeypatch.setattr("eval.runners.physical_memory_bytes", lambda: 2 * 2**30)
     _fails(["--policies", "pd", "--duration", "10000", "--db", "r.db", "--quiet"], capsys,
-           r"--duration 10000 s on 15 scenario\(s\) needs about [0-9.]+ GiB .* 2 GiB")
+           rf"--duration 10000 s on {len(SUITE)} scenario\(s\) needs about [0-9.]+ GiB .* 2 GiB")
     _fails(["reproduce", "--duration", "40000"], capsys, r"--duration 40000 s on 3 scenario\(s\) needs about")
     assert not (tmp_path / "r.db").exists()
 
