@@ -10,7 +10,7 @@ Commands::
         [--executor local|ray] [--ray-address auto|ray://HOST:PORT] [--num-cpus N] where runs happen
         [--resume] skip the runs already stored (after a crash, or to add seeds)
     ahc-eval run --policy SPEC --scenario NAME [--seed 0] [--duration 1000] [--db PATH] [--format json]
-    ahc-eval leaderboard [--db PATH] [--format table|json|csv|markdown] [--view ranking|runs]
+    ahc-eval leaderboard [--db PATH] [--format table|json|csv|markdown] [--view ranking|runs|gaps]
     ahc-eval list                   scenarios and policies
     ahc-eval reproduce [--histories NPZ] [--duration 1000] [--format table|json|markdown]
 
@@ -53,6 +53,7 @@ from eval import report
 from eval.db import default_db_path, open_db
 from eval.executors import EXECUTORS, run_suite_seeds, seeds_units
 from eval.findings import check_findings
+from eval.gaps import GAP_COLUMNS, gap_matrix
 from eval.parallel import terminate_all
 from eval.policies import PolicyEntry, check_policy_spaces, default_policy_specs, resolve_policy, shipped_agent_names
 from eval.reproduce import reproduce
@@ -161,9 +162,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_board = sub.add_parser("leaderboard", help="show the stored results")
     p_board.add_argument("--db", default=argparse.SUPPRESS, help="results database (default ./ahc-eval.db or $AHC_EVAL_DB)")
     p_board.add_argument("--format", choices=BOARD_FORMATS, default="table")
-    p_board.add_argument("--view", choices=("ranking", "runs"),
-                         help="ranking (one row per policy) or runs (one row per run); default: ranking for "
-                              "table/markdown, runs for json/csv")
+    p_board.add_argument("--view", choices=("ranking", "runs", "gaps"),
+                         help="ranking (one row per policy), runs (one row per run) or gaps (each learned causal "
+                              "policy against the best causal classical controller, per scenario and composite); "
+                              "default: ranking for table/markdown, runs for json/csv")
     p_board.add_argument("--policy", type=_names, help="only these policies (comma-separated)")
     p_board.add_argument("--scenario", type=_names, help="only these scenarios (runs view)")
     p_board.add_argument("--knowledge", type=_names, help="only these classes: causal, preview, oracle")
@@ -324,7 +326,7 @@ def _cmd_suite(args: argparse.Namespace) -> None:
     for title, trows, cols in report.suite_tables(rows, names):
         console.print(report.rich_table(trows, cols, title))
     ranked = report.ranking(rows, names, overrides=True)
-    head = report.headline(ranked, rows, overrides=True)
+    head = report.headline(ranked, rows, overrides=True, scenarios=names)
     if head:
         console.print(head)
     for line in report.overlap_lines(ranked):
@@ -356,6 +358,14 @@ def _cmd_leaderboard(args: argparse.Namespace) -> None:
                    title=f"ahc-eval runs ({len(rows)})")
         return
     ranked = report.ranking(rows, duration_s=args.duration)
+    if view == "gaps":
+        gaps = report.causal_gaps(ranked, rows)
+        if args.format in ("json", "csv"):  # one row per policy and scenario
+            print_rows(gaps, args.format, GAP_COLUMNS)
+        else:
+            matrix, cols = gap_matrix(gaps)
+            print_rows(matrix, args.format, cols, title=report.GAP_TITLE)
+        return
     if args.format == "json":
         print(report.to_json(ranked))
         return

@@ -43,8 +43,8 @@ from typing import Any
 from rich.table import Table
 
 import ahc_env
-import baselines
 from ahc_env.policy import KNOWLEDGE
+from eval.gaps import gap_matrix, gap_rows, headline_text
 from eval.paper import PAPER_COMPENSATION_PCT, TABLE_LABELS
 from eval.scenarios import HARD_SCENARIOS, PAPER_SCENARIOS, SCENARIOS, SEA_STATE_SCENARIOS, SUITE_VERSION
 from eval.stats import STATS_COLUMNS, add_seed_stats, compact_seeds, mean_over_seeds, overlap_lines
@@ -174,35 +174,28 @@ def ranking(rows: Sequence[dict[str, Any]], scenarios: Sequence[str] = COMPOSITE
 
 
 def headline(rank_rows: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]] | None = None,
-             overrides: bool = False) -> str:
-    """The best causal policy against the best preview one, the limit, and (given the run
-    ``rows``) how the best causal agent fares against the paper's preview MPC scenario by scenario."""
-    best = {}
-    for r in rank_rows:
-        if r["complete"] and r["knowledge"] not in best:
-            best[r["knowledge"]] = r
-    parts = []
-    c, p, o = best.get("causal"), best.get("preview"), best.get("oracle")
-    if c and p:
-        verb = "beats" if c["composite_pct"] > p["composite_pct"] else "trails"
-        parts.append(f"Best causal policy {c['policy']} ({c['composite_pct']:.2f}%) {verb} the best preview "
-                     f"policy {p['policy']} ({p['composite_pct']:.2f}%, {p['preview_s']:g} s preview).")
-    elif c:
-        parts.append(f"Best causal policy: {c['policy']} ({c['composite_pct']:.2f}%).")
-    agent = next((r for r in rank_rows if r["complete"] and r["knowledge"] == "causal"
-                  and r["policy"] not in baselines.NAMES), None)
-    mpc = next((r for r in rank_rows if r["complete"] and r["policy"] == "mpc"), None)
-    if agent and mpc and rows is not None:
-        table = per_scenario(standard_rows(with_identities(rows), agent.get("duration_s"), overrides)[0])
-        a, m = table.get(agent["policy"], {}), table.get("mpc", {})
-        common = [sc for sc in a if sc in m]
-        wins = sum(a[sc] > m[sc] for sc in common)
-        parts.append(f"Causal agent {agent['policy']} ({agent['composite_pct']:.2f}%) against the paper's preview "
-                     f"MPC ({mpc['composite_pct']:.2f}%, {mpc['preview_s']:g} s preview): better in {wins} of "
-                     f"{len(common)} scenarios.")
-    if o:
-        parts.append(f"Physical limit (oracle): {o['composite_pct']:.2f}%.")
-    return " ".join(parts)
+             overrides: bool = False, scenarios: Sequence[str] = COMPOSITE_SCENARIOS) -> str:
+    """The best causal policy against the best preview one and the limit, then each learned
+    policy's composite gap to the best causal classical controller and (given the run ``rows``)
+    in how many of ``scenarios`` it beats that controller (:func:`eval.gaps.headline_text`)."""
+    table = None if rows is None else _scenario_table(rank_rows, rows, overrides, scenarios)
+    return headline_text(rank_rows, table)
+
+
+def _scenario_table(rank_rows: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]], overrides: bool,
+                    scenarios: Sequence[str]) -> dict[str, dict[str, float]]:
+    """policy -> scenario -> heave compensation of the rows ``rank_rows`` ranked, in ``scenarios``."""
+    duration_s = next((r.get("duration_s") for r in rank_rows), None)
+    table = per_scenario(standard_rows(with_identities(rows), duration_s, overrides)[0])
+    keep = set(scenarios)
+    return {p: {sc: v for sc, v in d.items() if sc in keep} for p, d in table.items()}
+
+
+def causal_gaps(rank_rows: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]], overrides: bool = False,
+                scenarios: Sequence[str] = COMPOSITE_SCENARIOS) -> list[dict[str, Any]]:
+    """Each learned causal policy against the best causal classical controller, per scenario and
+    in the composite (:func:`eval.gaps.gap_rows`; columns :data:`eval.gaps.GAP_COLUMNS`)."""
+    return gap_rows(rank_rows, _scenario_table(rank_rows, rows, overrides, scenarios), scenarios)
 
 
 # --------------------------------------------------------------------------- suite tables
@@ -310,7 +303,8 @@ def to_markdown(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> str:
 
 
 def rich_table(rows: Sequence[dict[str, Any]], columns: Sequence[str], title: str = "") -> Any:
-    left = {"sea_state", "controller", "policy", "scenario", "knowledge", "worst_scenario", "agent_sha256"}
+    left = {"sea_state", "controller", "policy", "scenario", "knowledge", "worst_scenario", "agent_sha256",
+            "best_causal_classical"}
     table = Table(title=title or None)
     for c in columns:
         table.add_column(c, justify="left" if c in left else "right")
@@ -333,6 +327,8 @@ def format_rows(rows: Sequence[dict[str, Any]], fmt: str, columns: Sequence[str]
 # --------------------------------------------------------------------------- the report
 
 
+GAP_TITLE = ("The causal limit: each learned policy against the best causal classical controller "
+             "(heave compensation %; gap_pp = best minus policy, positive: the policy trails)")
 SEA_COLUMNS = ("sea_state", "policy", "knowledge", "rms_uncompensated_m", "rms_compensated_m",
                "heave_compensation_pct", "paper_pct", "saturation_fraction")
 OFFSET_COLUMNS = ("policy", "scenario", "heave_compensation_pct", "overshoot_m", "settling_time_s")
@@ -351,6 +347,10 @@ def suite_tables(rows: Sequence[dict[str, Any]], scenarios: Sequence[str] | None
     tables.append((f"Leaderboard (composite = mean over {what} of heave compensation % floored at 0, "
                    "ranked within class" + (f"; IQM and 95 % interval over {len(seeds)} seeds" if len(seeds) > 1 else "")
                    + ")", rank, cols))
+    gaps = causal_gaps(rank, rows, overrides=True, scenarios=chosen)
+    if gaps:
+        matrix, gap_cols = gap_matrix(gaps)
+        tables.append((GAP_TITLE, matrix, gap_cols))
     if len(seeds) > 1:
         rows = mean_over_seeds(rows)
     for sea in SEA_STATE_SCENARIOS:
@@ -399,7 +399,7 @@ def markdown_report(suite: Any, figures: Sequence[str] = (), db_path: str | None
               "the physical limit). Ranks are within a class.", ""]
     names = [sc.name for sc in suite.scenarios]
     rank = ranking(rows, names, overrides=True)
-    head = headline(rank, rows, overrides=True)
+    head = headline(rank, rows, overrides=True, scenarios=names)
     if head:
         lines += [f"**{head}**", ""]
     overlaps = overlap_lines(rank)
@@ -414,7 +414,10 @@ def markdown_report(suite: Any, figures: Sequence[str] = (), db_path: str | None
               "added in v2 (realistic MRU, swell, short-crested and saturating seas); `mean_pct` is the plain "
               "mean. In the offset "
               "scenarios the compensated motion is the payload's deviation from the commanded position. "
-              "`gap_to_oracle_pp`: the oracle's composite minus the policy's.", ""]
+              "`gap_to_oracle_pp`: the oracle's composite minus the policy's. The causal-limit table sets each "
+              "learned causal policy (an agent or callable) against the best causal classical controller (a "
+              "shipped causal baseline) of each scenario, raw heave compensation averaged over seeds; its "
+              "`composite` row against the causal classical controller best by composite.", ""]
     for title, trows, cols in suite_tables(rows, names):
         lines += [f"## {title}", "", to_markdown(trows, cols)]
     lines += ["Offset metrics: overshoot is how far the payload goes past the new commanded position in the "
