@@ -92,6 +92,34 @@ def algo_class(algo: str) -> Any:
     return getattr(sb3, key.upper())
 
 
+def check_obs_stats(stats: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The ``(mean, var)`` vectors of a card's ``obs_normalization``, checked: ``ValueError``
+    (one line, naming the field) unless it is a mapping with ``mean`` and ``var`` lists of
+    numbers of one length, ``var`` finite and ``>= 0`` and ``mean`` finite. A negative or NaN
+    variance would otherwise be taken as unit scale silently (``var > VAR_FLOOR`` is false)."""
+    if not isinstance(stats, dict):
+        raise ValueError(f"obs_normalization must be a mapping with 'mean' and 'var', got {type(stats).__name__}")
+    missing = [k for k in ("mean", "var") if k not in stats]
+    if missing:
+        raise ValueError(f"obs_normalization lacks {missing[0]!r}; it needs 'mean' and 'var'")
+    try:
+        mean = np.asarray(stats["mean"], dtype=np.float64)
+        var = np.asarray(stats["var"], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError("obs_normalization mean and var must be lists of numbers") from None
+    if mean.shape != var.shape or mean.ndim != 1:
+        raise ValueError(f"obs_normalization mean and var must be vectors of one length, got "
+                         f"{mean.shape} and {var.shape}")
+    bad = np.flatnonzero(~(np.isfinite(var) & (var >= 0)))
+    if bad.size:
+        raise ValueError(f"obs_normalization var must be finite and >= 0, got {var[bad].tolist()} at index "
+                         f"{bad.tolist()}")
+    bad = np.flatnonzero(~np.isfinite(mean))
+    if bad.size:
+        raise ValueError(f"obs_normalization mean must be finite, got {mean[bad].tolist()} at index {bad.tolist()}")
+    return mean, var
+
+
 @dataclass(frozen=True)
 class ObsNormalizer:
     """SB3 ``VecNormalize`` observation statistics applied to raw observations.
@@ -108,17 +136,11 @@ class ObsNormalizer:
 
     @classmethod
     def from_stats(cls, stats: dict[str, Any] | None) -> ObsNormalizer | None:
-        """The normaliser of a card's ``obs_normalization`` (``None`` for none)."""
+        """The normaliser of a card's ``obs_normalization`` (``None`` for none); ``ValueError``
+        for statistics :func:`check_obs_stats` refuses."""
         if not stats:
             return None
-        try:
-            mean = np.asarray(stats["mean"], dtype=np.float64)
-            var = np.asarray(stats["var"], dtype=np.float64)
-        except KeyError as exc:
-            raise ValueError(f"obs_normalization lacks {exc.args[0]!r}; it needs 'mean' and 'var'") from None
-        if mean.shape != var.shape or mean.ndim != 1:
-            raise ValueError(f"obs_normalization mean and var must be vectors of one length, got "
-                             f"{mean.shape} and {var.shape}")
+        mean, var = check_obs_stats(stats)
         scale = np.where(var > VAR_FLOOR, np.sqrt(var + float(stats.get("epsilon", 1e-8))), 1.0)
         return cls(mean, scale, float(stats.get("clip", np.inf)))
 
@@ -278,7 +300,10 @@ def load_agent(spec: str | os.PathLike[str], algo: str | None = None, trust: boo
     if is_shipped_path(path) and sha != expected and not trust:
         raise ValueError(f"shipped agent {path} does not match its card (sha256 {sha[:12]}, card {str(expected)[:12]}); "
                          f"reinstall it, or pass {TRUST_FLAG} if you trust the file")
-    normalizer = ObsNormalizer.from_stats(card.get("obs_normalization"))
+    try:
+        normalizer = ObsNormalizer.from_stats(card.get("obs_normalization"))
+    except ValueError as exc:
+        raise ValueError(f"agent card {path.with_suffix('.json')}: {exc}") from None
     if normalizer is not None and card.get("normalization") == IN_POLICY:
         raise ValueError(f"agent card {path.with_suffix('.json')}: obs_normalization must be null when "
                          f"normalization is {IN_POLICY!r} (it would normalise twice)")
@@ -325,5 +350,5 @@ def check_spaces(agent: Agent, observation_space: Any, action_space: Any) -> Non
 
 
 __all__ = ["ALGOS", "IN_POLICY", "OFF_POLICY", "VAR_FLOOR", "Agent", "NormalizedModel", "ObsNormalizer",
-           "agents_dir", "algo_class", "check_spaces", "file_sha256", "is_shipped_path", "load_agent", "read_card",
-           "shipped_agents", "space_mismatches", "verified_shipped", "write_card"]
+           "agents_dir", "algo_class", "check_obs_stats", "check_spaces", "file_sha256", "is_shipped_path",
+           "load_agent", "read_card", "shipped_agents", "space_mismatches", "verified_shipped", "write_card"]

@@ -30,7 +30,6 @@ import hashlib
 import importlib
 import inspect
 import json
-import math
 import os
 import zipfile
 from dataclasses import dataclass, field
@@ -41,7 +40,8 @@ import numpy as np
 from gymnasium import spaces
 
 import baselines
-from ahc_env.agent_card import ALGOS, Agent, check_spaces, file_sha256, load_agent, read_card, shipped_agents
+from ahc_env.agent_card import (ALGOS, Agent, check_obs_stats, check_spaces, file_sha256, load_agent, read_card,
+                                shipped_agents)
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import observation_bounds
 from ahc_env.policy import check_knowledge
@@ -172,24 +172,12 @@ def check_card(path: Path) -> None:
     """``ValueError`` (one line) for a card or zip that would load wrongly: the card's (or the
     ``ALGO:`` prefix's) algorithm not the zip's, ``obs_normalization`` variances negative or
     not finite (they would be taken as unit scale silently)."""
-    card = read_card(path)
-    stats = card.get("obs_normalization")
+    stats = read_card(path).get("obs_normalization")
     if stats:
-        if not isinstance(stats, dict) or "var" not in stats:
-            raise ValueError(f"agent card {path.with_suffix('.json')}: obs_normalization must be a mapping with "
-                             "'mean' and 'var'")
         try:
-            var = np.asarray(stats["var"], dtype=np.float64)
-            mean = np.asarray(stats.get("mean", 0.0), dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"agent card {path.with_suffix('.json')}: obs_normalization mean and var must be "
-                             "lists of numbers") from None
-        if not (np.all(np.isfinite(var)) and np.all(var >= 0)):
-            bad = [i for i, v in enumerate(np.atleast_1d(var)) if not (math.isfinite(v) and v >= 0)]
-            raise ValueError(f"agent card {path.with_suffix('.json')}: obs_normalization var must be finite and "
-                             f">= 0, got {np.atleast_1d(var)[bad].tolist()} at index {bad}")
-        if not np.all(np.isfinite(mean)):
-            raise ValueError(f"agent card {path.with_suffix('.json')}: obs_normalization mean must be finite")
+            check_obs_stats(stats)
+        except ValueError as exc:
+            raise ValueError(f"agent card {path.with_suffix('.json')}: {exc}") from None
 
 
 def _check_algo(path: Path, algo: str) -> None:

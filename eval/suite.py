@@ -193,31 +193,37 @@ def run_suite(policy_specs: Sequence[str | PolicyEntry], scenario_names: Sequenc
                 keep(record)
                 note(f"{record.policy.name} / {record.prepared.scenario.name}", 1)
 
-    for p in policies:
-        if worker is not None and any(p is q for q in offload):
-            continue
-        if p.is_controller:
-            for pr in prepared:
-                if not wanted(p, pr):
-                    continue
+    # A run that raises (a user policy's exception, Ctrl-C) must not leave the forked worker
+    # computing for nobody: a library caller has no CLI signal handler to end it.
+    try:
+        for p in policies:
+            if worker is not None and any(p is q for q in offload):
+                continue
+            if p.is_controller:
+                for pr in prepared:
+                    if not wanted(p, pr):
+                        continue
+                    collect()
+                    note(f"{p.name} / {pr.scenario.name}")
+                    keep(run_controller(p, pr, keep_plot))
+                    note(f"{p.name} / {pr.scenario.name}", 1)
+            else:
+                note(f"{p.name} / {len(prepared)} scenarios (batched)")
+
+                def done(record: RunRecord, _p: PolicyEntry = p) -> None:
+                    keep(record)
+                    note(f"{_p.name} / {record.prepared.scenario.name}", 1)
+
+                mine = [pr for pr in prepared if wanted(p, pr)]
+                if mine:
+                    run_learned(p, mine, keep_plot, done)
                 collect()
-                note(f"{p.name} / {pr.scenario.name}")
-                keep(run_controller(p, pr, keep_plot))
-                note(f"{p.name} / {pr.scenario.name}", 1)
-        else:
-            note(f"{p.name} / {len(prepared)} scenarios (batched)")
-
-            def done(record: RunRecord, _p: PolicyEntry = p) -> None:
-                keep(record)
-                note(f"{_p.name} / {record.prepared.scenario.name}", 1)
-
-            mine = [pr for pr in prepared if wanted(p, pr)]
-            if mine:
-                run_learned(p, mine, keep_plot, done)
-            collect()
-    if worker is not None:
-        note(f"{', '.join(p.name for p in offload)} (worker)")
-        collect(block=True)
+        if worker is not None:
+            note(f"{', '.join(p.name for p in offload)} (worker)")
+            collect(block=True)
+    finally:
+        if worker is not None:
+            worker.close()
     order = {(p.name, pr.scenario.name): i for i, (p, pr) in
              enumerate((p, pr) for p in policies for pr in prepared)}
     records.sort(key=lambda r: order[(r.policy.name, r.prepared.scenario.name)])

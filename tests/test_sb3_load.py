@@ -10,6 +10,7 @@ from __future__ import annotations
 import base64
 import json
 import os
+import re
 import shutil
 import zipfile
 from pathlib import Path
@@ -28,6 +29,8 @@ from ahc_env.sb3_zip import TRUST_FLAG, load_sb3_zip
 from eval.scenarios import get_scenario
 from train.policies import SkipMlpExtractor, normalizing_extractors, set_policy_normalization
 from train.train import card_obs_stats
+
+ROOT = Path(__file__).resolve().parents[1]
 
 SHIPPED = ("ppo", "sac")
 #: Several scenarios' conditions; the offset run steps its setpoint inside the 1000 steps (a
@@ -165,19 +168,26 @@ def test_resuming_a_shipped_agent_needs_no_flag_and_normalises_once(tmp_path):
 
     assert agent_card.verified_shipped(shipped_agents()["ppo"])
     out = tmp_path / "r"
-    # Its 750k steps are past --timesteps: no update, one validation through VecNormalize, a save.
-    rc = main(["--algo", "ppo", "--resume", str(shipped_agents()["ppo"]), "--out", str(out), "--timesteps", "1000",
-               "--eval-seeds", "1", "--eval-scored-s", "20", "--quiet"])
+    # One more rollout at a negligible learning rate (a --timesteps at or below its 750k steps is
+    # refused): the weights stay the shipped ones, then one validation through VecNormalize, a save.
+    config = tmp_path / "ppo-lr0.yml"
+    text = (ROOT / "train" / "hyperparams" / "ppo.yml").read_text()
+    text = re.sub(r"(?m)^  learning_rate: .*$", "  learning_rate: !!float 1e-12", text)
+    config.write_text(re.sub(r"(?m)^  n_epochs: .*$", "  n_epochs: 1", text))
+    rc = main(["--algo", "ppo", "--resume", str(shipped_agents()["ppo"]), "--out", str(out), "--config", str(config),
+               "--timesteps", "750001", "--eval-seeds", "1", "--eval-scored-s", "20", "--quiet"])
     assert rc == 0
     card = json.loads((out / "ppo.json").read_text())
     assert card["normalization"] == IN_POLICY and card["obs_normalization"] is None
     # Validated with the live model behind VecNormalize: normalising twice would wreck this.
-    assert min(card["training"]["validation"][s] for s in ("slight", "moderate", "rough")) > 95.0
+    assert min(card["training"]["validation"][s] for s in ("slight", "moderate", "rough")) > 90.0
     shipped = card_obs_stats(_card("ppo"))
-    assert card["training"]["obs_stats"]["count"] >= shipped["count"]
+    assert card["training"]["obs_stats"]["count"] > shipped["count"]  # the rollout's 4096 steps
     resumed = load_agent(out / "ppo.zip")
     obs = np.random.default_rng(1).normal(size=(64, 9)).astype(np.float32)
-    np.testing.assert_allclose(resumed.predict(obs)[0], load_agent("ppo").predict(obs)[0], atol=2e-3)
+    # the shipped weights behind statistics that moved by the 0.5 % of new steps: close, where
+    # normalising twice would be off by the order of the action itself
+    np.testing.assert_allclose(resumed.predict(obs)[0], load_agent("ppo").predict(obs)[0], atol=2e-2)
 
 
 def _strip_normaliser(src: Path, dst: Path) -> Path:

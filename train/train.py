@@ -22,6 +22,8 @@ import platform
 import shlex
 import sys
 import time
+import zipfile
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -265,6 +267,12 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
     set_random_seed(seed)
     n_envs = int(n_envs or cfg.n_envs)
     total = int(timesteps if timesteps is not None else cfg.n_timesteps)
+    if resume is not None:
+        done = checkpoint_timesteps(resume)
+        if done is not None and total <= done:
+            asked = f"--timesteps {total}" if timesteps is not None else f"the config's n_timesteps {total}"
+            raise ValueError(f"--resume {os.fspath(resume)} has {done} steps already and {asked} is the total to "
+                             f"reach, so it would train 0 steps; ask for more than {done}")
     name = name or algo
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -343,6 +351,19 @@ def _apply_resume_hyperparams(model, cfg: TrainConfig) -> None:
             model.target_entropy = float(value)
         else:
             setattr(model, key, value)
+
+
+def checkpoint_timesteps(path: str | os.PathLike[str]) -> int | None:
+    """The env steps a checkpoint was trained for (its zip's ``data`` ``num_timesteps``, plain
+    JSON: nothing is unpickled), or ``None`` where the zip does not say; a file that is not a
+    readable zip is left to the loader's own one-line error."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data").decode("utf-8"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError, zlib.error):
+        return None
+    steps = data.get("num_timesteps") if isinstance(data, dict) else None
+    return int(steps) if isinstance(steps, (int, float)) and not isinstance(steps, bool) else None
 
 
 def _load_checkpoint(cls, path, env):

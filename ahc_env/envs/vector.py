@@ -17,8 +17,22 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ahc_env.envs.ahc_env import check_action, episode_seed
-from ahc_env.envs.config import AHCConfig
+from ahc_env.envs.config import MEMORY_CAP_BYTES, AHCConfig, estimated_bytes
 from ahc_env.envs.core import AHCCore
+
+
+def check_vector_memory(num_envs: int, config: AHCConfig) -> None:
+    """``ValueError`` before any allocation when ``num_envs`` episodes of ``config`` together
+    need more than :data:`ahc_env.envs.config.MEMORY_CAP_BYTES` (each env alone may fit the cap,
+    which the config checks, while the batch does not)."""
+    c = config
+    need = num_envs * estimated_bytes(c.episode_s, c.control_dt, c.sim_dt, c.preview_steps, c.record_s)
+    if need > MEMORY_CAP_BYTES:
+        raise ValueError(f"num_envs={num_envs} environments of episode_s={c.episode_s:g}, control_dt={c.control_dt:g}, "
+                         f"sim_dt={c.sim_dt:g}, preview_steps={c.preview_steps} and record_s={c.record_s:g} need "
+                         f"about {need / 2**30:.3g} GiB together, over the cap of {MEMORY_CAP_BYTES / 2**30:g} GiB "
+                         "(ahc_env.envs.config.MEMORY_CAP_BYTES); use fewer envs or shorter episodes, preview "
+                         "or record")
 
 
 class AHCVectorEnv(VectorEnv):
@@ -33,6 +47,7 @@ class AHCVectorEnv(VectorEnv):
             raise ValueError("render_mode must be None for the vector env; render a single AHC-v0")
         self.num_envs = int(num_envs)
         self.config = AHCConfig.from_kwargs(**kwargs)
+        check_vector_memory(self.num_envs, self.config)
         self._core = AHCCore(self.config, self.num_envs)
         bound = self._core.bounds
         self.single_observation_space = spaces.Box(-bound, bound, dtype=np.float32)
