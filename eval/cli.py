@@ -53,7 +53,7 @@ from eval import report
 from eval.db import default_db_path, open_db
 from eval.executors import EXECUTORS, run_suite_seeds, seeds_units
 from eval.findings import check_findings
-from eval.gaps import GAP_COLUMNS, gap_matrix
+from eval.gaps import GAP_COLUMNS, gap_lines, gap_matrix
 from eval.parallel import terminate_all
 from eval.policies import PolicyEntry, check_policy_spaces, default_policy_specs, resolve_policy, shipped_agent_names
 from eval.reproduce import reproduce
@@ -329,6 +329,8 @@ def _cmd_suite(args: argparse.Namespace) -> None:
     head = report.headline(ranked, rows, overrides=True, scenarios=names)
     if head:
         console.print(head)
+    for line in gap_lines(report.causal_gaps(ranked, rows, overrides=True, scenarios=names)):
+        console.print(line)
     for line in report.overlap_lines(ranked):
         console.print(line)
     console.print(f"{len(rows)} runs stored in {db_path}; report {out / 'report.md'} and {len(figures)} figures "
@@ -377,6 +379,8 @@ def _cmd_leaderboard(args: argparse.Namespace) -> None:
         head = report.headline(ranked, rows)
         if head:
             print(head)
+        for line in gap_lines(report.causal_gaps(ranked, rows)):
+            print(line)
         for line in report.overlap_lines(ranked):
             print(line)
 

@@ -163,3 +163,18 @@ def gap_matrix(gaps: Sequence[dict[str, Any]]) -> tuple[list[dict[str, Any]], li
     for p in policies:
         columns += [f"{p}_pct", f"{p}_gap_pp"]
     return ordered, columns
+
+
+def gap_lines(gaps: Sequence[dict[str, Any]]) -> list[str]:
+    """One line per learned policy: its composite gap and in how many scenarios it beats the
+    best causal classical controller of each (:func:`gap_summary`)."""
+    out = []
+    for s in gap_summary(gaps):
+        c = s["composite"]
+        text = f"{s['policy']}: better than the best causal classical controller of a scenario in {s['wins']} of " \
+               f"{s['scenarios']} scenarios"
+        if c is not None:
+            text += (f"; composite {c['policy_pct']:.2f}% against {c['best_causal_classical']}'s "
+                     f"{c['best_causal_classical_pct']:.2f}% ({c['gap_pp']:+.2f} pp gap)")
+        out.append(text + ".")
+    return out

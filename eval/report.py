@@ -22,6 +22,12 @@ policy are not rivals. ``gap_to_oracle_pp`` is the
 oracle's composite minus the policy's, in percentage points: how far it is from the physical
 limit on the same records.
 
+The causal limit
+----------------
+:func:`causal_gaps` sets each learned causal policy (an agent or callable) against the best
+causal classical controller (a shipped causal baseline) per scenario and in the composite
+(:mod:`eval.gaps`); the report, the suite's summary and ``ahc-eval leaderboard --view gaps`` show it.
+
 Statistics over seeds
 ---------------------
 With several evaluation seeds (``ahc-eval --seeds 0-9``) each ranked policy also gets, over its
@@ -44,7 +50,7 @@ from rich.table import Table
 
 import ahc_env
 from ahc_env.policy import KNOWLEDGE
-from eval.gaps import gap_matrix, gap_rows, headline_text
+from eval.gaps import gap_lines, gap_matrix, gap_rows, headline_text
 from eval.paper import PAPER_COMPENSATION_PCT, TABLE_LABELS
 from eval.scenarios import HARD_SCENARIOS, PAPER_SCENARIOS, SCENARIOS, SEA_STATE_SCENARIOS, SUITE_VERSION
 from eval.stats import STATS_COLUMNS, add_seed_stats, compact_seeds, mean_over_seeds, overlap_lines
@@ -402,6 +408,8 @@ def markdown_report(suite: Any, figures: Sequence[str] = (), db_path: str | None
     head = headline(rank, rows, overrides=True, scenarios=names)
     if head:
         lines += [f"**{head}**", ""]
+    lines += [f"- {line}" for line in gap_lines(causal_gaps(rank, rows, overrides=True, scenarios=names))]
+    lines += [""] if lines[-1] else []
     overlaps = overlap_lines(rank)
     if overlaps:
         lines += ["Policies whose 95 % intervals overlap (stratified bootstrap of the IQM over seeds):", ""]

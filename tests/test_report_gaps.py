@@ -10,7 +10,7 @@ import pytest
 from eval import report
 from eval.cli import main
 from eval.db import open_db
-from eval.gaps import COMPOSITE_ROW, GAP_COLUMNS, gap_matrix, gap_summary, is_learned
+from eval.gaps import COMPOSITE_ROW, GAP_COLUMNS, gap_lines, gap_matrix, gap_summary, is_learned
 from eval.scenarios import SCENARIOS as NAMED_SCENARIOS
 
 SCENARIOS = list(NAMED_SCENARIOS)
@@ -71,6 +71,9 @@ def test_gap_arithmetic_and_the_best_controller_per_scenario():
     summary = {s["policy"]: s for s in gap_summary(gaps)}
     assert (summary["ppo@1234abcd"]["wins"], summary["ppo@1234abcd"]["scenarios"]) == (1, N)
     assert summary["mine"]["wins"] == N - 1  # all but A, where pd's 95 beats its 91
+    lines = gap_lines(gaps)
+    assert lines[0] == (f"mine: better than the best causal classical controller of a scenario in {N - 1} of {N} "
+                       "scenarios; composite 91.00% against lqg's 90.00% (-1.00 pp gap).")
 
 
 def test_a_policy_under_a_baseline_name_with_content_is_learned():
@@ -118,3 +121,7 @@ def test_report_and_cli_show_the_gaps(tmp_path, capsys):
     assert main(["leaderboard", "--db", str(path), "--view", "gaps", "--format", "markdown"]) == 0
     out = capsys.readouterr().out
     assert "| composite | lqg | 90.00 |" in out
+    assert main(["leaderboard", "--db", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "Learned policies against the best causal classical controller lqg (90.00%)" in out
+    assert f"mine: better than the best causal classical controller of a scenario in {N - 1} of {N}" in out
