@@ -123,8 +123,8 @@ def headline_text(rank_rows: Sequence[dict[str, Any]], table: dict[str, dict[str
             verb = "beats" if c["composite_pct"] > p["composite_pct"] else "trails"
             text += (f" {verb} the best preview policy {p['policy']} ({_pct(p['composite_pct'])}, "
                      f"{p['preview_s']:g} s preview)")
-        parts.append(text + (f"; physical limit (oracle) {_pct(o['composite_pct'])}." if o else "."))
-    elif o:
+        parts.append(text + ".")
+    if o:
         parts.append(f"Physical limit (oracle): {_pct(o['composite_pct'])}.")
     ref = max((r for r in rank_rows if is_causal_classical(r) and r["complete"]),
               key=lambda r: r["composite_pct"], default=None)

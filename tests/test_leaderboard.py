@@ -322,7 +322,7 @@ def test_ranking_is_within_class_with_the_gap_to_the_oracle():
     assert (by["w"]["worst_scenario"], by["w"]["worst_pct"]) == ("slight", -200.0)
     assert by["partial"]["gap_to_oracle_pp"] is None and by["partial"]["scenarios"] == f"1/{n}"
     assert "b (95.00%) beats the best preview policy m" in report.headline(ranked)
-    assert "physical limit (oracle) 99.00%." in report.headline(ranked, rows)
+    assert "Physical limit (oracle): 99.00%." in report.headline(ranked, rows)
     assert "Learned policies" not in report.headline(ranked, rows)  # no causal classical controller to set them against
 
 

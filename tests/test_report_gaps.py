@@ -99,7 +99,7 @@ def test_headline_names_the_classes_and_each_agents_gap():
     ranked = report.ranking(rows)
     head = report.headline(ranked, rows)
     assert head.startswith("Best causal policy mine (91.00%) trails the best preview policy mpc (99.00%, 0 s "
-                           "preview); physical limit (oracle) 100.00%.")
+                           "preview). Physical limit (oracle): 100.00%.")
     comp = (96.0 + 80.0 * (N - 2)) / N
     assert (f"against the best causal classical controller lqg (90.00%): mine 91.00%, 1.00 pp ahead, better in "
             f"{N} of {N} scenarios; ppo@1234abcd {comp:.2f}%, {90.0 - comp:.2f} pp behind, better in 1 of {N} "
