@@ -31,11 +31,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import re
 import signal
 import sys
-import tempfile
 import threading
 import time
 from collections.abc import Sequence
@@ -49,18 +47,19 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 import baselines
 from ahc_env.metrics import SCORED_S, WARMUP_S
 from ahc_env.sb3_zip import TRUST_FLAG
-from eval import report
+from eval import formats, report
 from eval.db import default_db_path, open_db
 from eval.executors import EXECUTORS, run_suite_seeds, seeds_units
 from eval.findings import check_findings
 from eval.gaps import GAP_COLUMNS, gap_lines, gap_matrix
 from eval.parallel import terminate_all
-from eval.policies import PolicyEntry, check_policy_spaces, default_policy_specs, resolve_policy, shipped_agent_names
+from eval.policies import default_policy_specs, shipped_agent_names
+from eval.preflight import check_out_dir, preflight
 from eval.reproduce import reproduce
 from eval.runners import check_suite_memory
 from eval.scenarios import SCENARIOS, SEA_STATE_SCENARIOS, get_scenario
-from eval.suite import SUITE, resolve_scenarios, run_one, suite_units
 from eval.stats import parse_seeds
+from eval.suite import SUITE, resolve_scenarios, run_one, suite_units
 
 FORMATS = ("table", "json", "markdown")
 BOARD_FORMATS = ("table", "json", "csv", "markdown")
@@ -200,54 +199,18 @@ def _console() -> Any:
 def print_rows(rows: list[dict[str, Any]], fmt: str, columns: Sequence[str], title: str = "") -> None:
     """Print ``rows`` as a rich table, JSON, CSV or a markdown table."""
     if fmt == "table":
-        _console().print(report.rich_table(rows, columns, title))
+        _console().print(formats.rich_table(rows, columns, title))
     else:
-        sys.stdout.write(report.format_rows(rows, fmt, columns) + ("\n" if fmt == "json" else ""))
+        sys.stdout.write(formats.format_rows(rows, fmt, columns) + ("\n" if fmt == "json" else ""))
 
 
 def _overrides_of(args: argparse.Namespace) -> dict[str, Any]:
     return {"hs": args.hs, "tp": args.tp, "heading": args.heading, "payload_mass": args.payload_mass}
 
 
-def check_out_dir(out: str | os.PathLike[str]) -> Path:
-    """``--out`` as a folder that exists or can be made, and can be written: checked before any
-    run, so that a suite's report is never lost to a bad path after the work is done."""
-    path = Path(out)
-    if path.exists() and not path.is_dir():
-        raise ValueError(f"--out {os.fspath(path)!r} is a file, not a folder; give a folder for the report")
-    probe = path
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir():
-        raise ValueError(f"--out {os.fspath(path)!r}: {os.fspath(probe)!r} is a file, not a folder")
-    try:  # os.access says yes to root on a read-only mount: try it
-        fd, name = tempfile.mkstemp(prefix=".ahc-eval-probe-", dir=probe)
-        os.close(fd)
-        os.unlink(name)
-    except OSError as exc:
-        raise ValueError(f"--out {os.fspath(path)!r}: cannot write in {os.fspath(probe)!r} ({exc.strerror})") from None
-    return path
-
-
-def _resolve_all(specs: Sequence[str], scenarios: Sequence[Any], duration_s: float,
-                 trust: bool = False) -> list[PolicyEntry]:
-    """Every policy resolved and fitted to every scenario, and the signals' memory checked,
-    before any database is touched or any run starts."""
-    twice = sorted({s for s in specs if list(specs).count(s) > 1})
-    if twice:
-        raise ValueError(f"--policies: given twice: {', '.join(twice)}")
-    policies = [resolve_policy(s, trust=trust) for s in specs]
-    for sc in scenarios:
-        sc.config(duration_s)  # the env's own checks (its memory cap) on this duration
-        for p in policies:
-            check_policy_spaces(p, sc)
-    check_suite_memory(len(scenarios), duration_s, any(not p.is_controller for p in policies))
-    return policies
-
-
 def _cmd_run(args: argparse.Namespace) -> None:
     scenario = get_scenario(args.scenario, **_overrides_of(args))
-    (policy,) = _resolve_all([args.policy], [scenario], args.duration, args.trust_agent)
+    (policy,) = preflight([args.policy], [scenario], args.duration, args.trust_agent)
     db = None
     if args.db:
         db = open_db(args.db)
@@ -297,7 +260,7 @@ def _cmd_suite(args: argparse.Namespace) -> None:
     # everything the suite needs is checked before the database is created or any run starts
     out = check_out_dir(args.out)
     scenarios = resolve_scenarios(scenario_names, **{k: v for k, v in _overrides_of(args).items() if v is not None})
-    policies = _resolve_all(specs, scenarios, args.duration, args.trust_agent)
+    policies = preflight(specs, scenarios, args.duration, args.trust_agent)
     db = open_db(db_path)
     err = Console(stderr=True)
     units = (suite_units(len(specs), len(scenario_names)) if len(seeds) == 1 and args.executor == "local"
@@ -324,7 +287,7 @@ def _cmd_suite(args: argparse.Namespace) -> None:
     rows = suite.rows()
     names = [sc.name for sc in suite.scenarios]
     for title, trows, cols in report.suite_tables(rows, names):
-        console.print(report.rich_table(trows, cols, title))
+        console.print(formats.rich_table(trows, cols, title))
     ranked = report.ranking(rows, names, overrides=True)
     head = report.headline(ranked, rows, overrides=True, scenarios=names)
     if head:
@@ -369,7 +332,7 @@ def _cmd_leaderboard(args: argparse.Namespace) -> None:
             print_rows(matrix, args.format, cols, title=report.GAP_TITLE)
         return
     if args.format == "json":
-        print(report.to_json(ranked))
+        print(formats.to_json(ranked))
         return
     dur = ranked[0]["duration_s"] if ranked else None
     title = ("Leaderboard: composite = mean over the suite of heave compensation % floored at 0"

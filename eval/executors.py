@@ -30,7 +30,8 @@ from typing import Any
 
 import ahc_env
 from ahc_env.metrics import SCORED_S
-from eval.policies import PolicyEntry, check_policy_spaces, resolve_policy
+from eval.policies import PolicyEntry, resolve_policy
+from eval.preflight import resolve_policies
 from eval.runners import Prepared, RunRecord, run_controller, run_learned
 from eval.suite import SUITE, SuiteResult, prepare, resolve_scenarios, run_suite
 
@@ -69,21 +70,6 @@ def light_prepared(scenario: Any, seed: int, scored_s: float, overrides: dict[st
     """A :class:`Prepared` without signals: what a record needs to name its run (scenario, seed,
     duration, overrides) on the driver when the signals were prepared in a Ray task."""
     return Prepared(scenario, int(seed), float(scored_s), dict(overrides), None, None)  # type: ignore[arg-type]
-
-
-def resolve_policies(policy_specs: Sequence[str | PolicyEntry], scenarios: Sequence[Any],
-                     trust: bool = False) -> list[PolicyEntry]:
-    """Policies by spec, each once, checked against every scenario's spaces."""
-    policies = [p if isinstance(p, PolicyEntry) else resolve_policy(p, trust=trust) for p in policy_specs]
-    seen: set[str] = set()
-    for p in policies:
-        if p.name in seen:
-            raise ValueError(f"policy {p.name!r} is given twice")
-        seen.add(p.name)
-        if not p.is_controller:
-            for sc in scenarios:
-                check_policy_spaces(p, sc)
-    return policies
 
 
 def portable_spec(spec: str) -> str:
@@ -249,4 +235,4 @@ def seeds_units(n_policies: int, n_scenarios: int, n_seeds: int, executor: str =
 
 
 __all__ = ["EXECUTORS", "RUN_KEY_FIELDS", "compute_run", "prepare_run", "run_prepared", "light_prepared", "noop", "planned_key", "portable_spec",
-           "resolve_policies", "run_key", "run_suite_seeds", "seeds_units", "stored_keys"]
+           "run_key", "run_suite_seeds", "seeds_units", "stored_keys"]

@@ -32,7 +32,8 @@ from ahc_env.envs.episode import Episode
 from ahc_env.metrics import SCORED_S
 from baselines.base import LoopInputs, bare_reference, episode_measured, loop_inputs
 from eval.parallel import Worker, can_fork
-from eval.policies import PolicyEntry, check_policy_spaces, resolve_policy
+from eval.policies import PolicyEntry, resolve_policy
+from eval.preflight import resolve_policies
 from eval.runners import Prepared, RunRecord, run_controller, run_learned
 from eval.scenarios import SCENARIOS, Scenario, get_scenario
 
@@ -152,15 +153,7 @@ def run_suite(policy_specs: Sequence[str | PolicyEntry], scenario_names: Sequenc
     t0 = time.perf_counter()
     given = {k: v for k, v in (overrides or {}).items() if v is not None}
     scenarios = resolve_scenarios(scenario_names, **given)
-    policies = [p if isinstance(p, PolicyEntry) else resolve_policy(p) for p in policy_specs]
-    seen: set[str] = set()
-    for p in policies:
-        if p.name in seen:
-            raise ValueError(f"policy {p.name!r} is given twice")
-        seen.add(p.name)
-        if not p.is_controller:
-            for sc in scenarios:
-                check_policy_spaces(p, sc)
+    policies = resolve_policies(policy_specs, scenarios)
     suite_id = suite_id or uuid.uuid4().hex[:12]
 
     def note(text: str, advance: int = 0) -> None:
