@@ -21,7 +21,7 @@ from ahc_env.envs.config import MEMORY_CAP_BYTES, estimated_bytes
 from ahc_env.envs.vector import AHCVectorEnv
 from eval.parallel import can_fork
 from eval.suite import run_suite
-from train.train import checkpoint_timesteps
+from train.checkpoint import checkpoint_timesteps
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENTS = ROOT / "train" / "agents"

@@ -17,7 +17,8 @@ from ahc_env.envs.ahc_env import episode_seed
 from eval.harness import run
 from eval.scenarios import EVAL_ENTROPY, eval_seed, get_scenario
 from train.config import HYPERPARAMS_DIR, load_hyperparams, read_yaml
-from train.train import check_model_spaces, train, validation_seed
+from train.checkpoint import check_model_spaces
+from train.train import train, validation_seed
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ("ppo", "sac")

@@ -22,8 +22,6 @@ import platform
 import shlex
 import sys
 import time
-import zipfile
-import zlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -33,11 +31,11 @@ import stable_baselines3
 import torch
 from gymnasium.utils import seeding
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.utils import FloatSchedule, set_random_seed
+from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecNormalize
 
 from ahc_env.agent_card import (ALGOS, IN_POLICY, NormalizedModel, ObsNormalizer, algo_class, file_sha256,
-                                space_mismatches, verified_shipped, write_card as write_card_file)
+                                verified_shipped, write_card as write_card_file)
 from ahc_env.envs.ahc_env import episode_seed
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.episode import draw_episode
@@ -47,6 +45,7 @@ from ahc_env.sb3_zip import TRUST_FLAG
 from eval.metrics import run_metrics
 from eval.policies import as_policy
 from eval.runners import drive
+from train.checkpoint import apply_resume_hyperparams, checkpoint_timesteps, load_checkpoint
 from train.config import ENV_ID, TrainConfig, load_hyperparams, parse_entry
 from train.policies import baked_normalization, normalizing_extractors, set_policy_normalization
 from train.wrappers import VEC_EQUIVALENTS
@@ -284,8 +283,8 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
         "python": platform.python_version(), "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, 1 torch thread",
     }
     if resume is not None:
-        model = _load_checkpoint(cls, resume, env)
-        _apply_resume_hyperparams(model, cfg)
+        model = load_checkpoint(cls, resume, env)
+        apply_resume_hyperparams(model, cfg)
         card_path = Path(resume).with_suffix(".json")
         if card_path.exists():
             card = json.loads(card_path.read_text())
@@ -327,64 +326,6 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
     if verbose:
         print(f"saved {path} ({model.num_timesteps} steps, {wall:.0f} s); best model {out / (name + '_best.zip')}")
     return path
-
-
-#: Hyperparameters a resumed run takes from its config (the rest stay the checkpoint's).
-RESUMABLE = ("learning_rate", "batch_size", "tau", "gamma", "gradient_steps", "n_epochs", "clip_range", "ent_coef",
-             "target_entropy")
-
-
-def _apply_resume_hyperparams(model, cfg: TrainConfig) -> None:
-    for key in RESUMABLE:
-        if key not in cfg.algo_kwargs or not hasattr(model, key):
-            continue
-        value = cfg.algo_kwargs[key]
-        if key == "learning_rate":
-            model.learning_rate = value
-            model._setup_lr_schedule()
-        elif key == "clip_range":
-            model.clip_range = FloatSchedule(value)
-        elif key == "ent_coef":
-            if isinstance(value, (int, float)) and getattr(model, "log_ent_coef", None) is None:
-                model.ent_coef_tensor = torch.tensor(float(value))
-        elif key == "target_entropy":
-            model.target_entropy = float(value)
-        else:
-            setattr(model, key, value)
-
-
-def checkpoint_timesteps(path: str | os.PathLike[str]) -> int | None:
-    """The env steps a checkpoint was trained for (its zip's ``data`` ``num_timesteps``, plain
-    JSON: nothing is unpickled), or ``None`` where the zip does not say; a file that is not a
-    readable zip is left to the loader's own one-line error."""
-    try:
-        with zipfile.ZipFile(path) as archive:
-            data = json.loads(archive.read("data").decode("utf-8"))
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError, zlib.error):
-        return None
-    steps = data.get("num_timesteps") if isinstance(data, dict) else None
-    return int(steps) if isinstance(steps, (int, float)) and not isinstance(steps, bool) else None
-
-
-def _load_checkpoint(cls, path, env):
-    """Load ``path`` for further training on ``env``; ValueError if its spaces differ from the env's."""
-    path = Path(path)
-    if not path.exists():
-        raise ValueError(f"checkpoint {path} does not exist")
-    try:
-        model = cls.load(path, device="cpu")
-    except (ValueError, KeyError, RuntimeError, OSError) as exc:
-        raise ValueError(f"checkpoint {path} cannot be loaded as {cls.__name__}: {exc}") from None
-    check_model_spaces(model, env.observation_space, env.action_space, str(path))
-    model.set_env(env)
-    return model
-
-
-def check_model_spaces(model, observation_space, action_space, label: str) -> None:
-    """ValueError naming what differs between a model's spaces and an env's."""
-    problems = space_mismatches(model, observation_space, action_space, "checkpoint")
-    if problems:
-        raise ValueError(f"checkpoint {label} was trained on other spaces than this {ENV_ID}: " + "; ".join(problems))
 
 
 def plot_curve(csv_path: str | os.PathLike[str], png_path: str | os.PathLike[str], title: str = "") -> Path:
