@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ahc_env._validation import checked_keywords, require_finite, require_in_range, require_int, require_positive
+from ahc_env.validation import checked_keywords, require_finite, require_in_range, require_int, require_positive
 from ahc_env.plant import WinchParams
 from ahc_env.sea.noise import PAPER_DISTURBANCE, PAPER_NOISE, FlatBand
 from ahc_env.sea.spreading import require_spreading

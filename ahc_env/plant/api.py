@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ahc_env._validation import require_positive
+from ahc_env.validation import require_positive
 from ahc_env.plant.kernel import (
     A_MODES,
     B_MODES,

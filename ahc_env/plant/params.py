@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from ahc_env._validation import require_positive
+from ahc_env.validation import require_positive
 
 __all__ = ["WinchParams"]
 

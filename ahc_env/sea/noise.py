@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ahc_env._validation import require_finite, require_positive
+from ahc_env.validation import require_finite, require_positive
 
 
 @dataclass(frozen=True)

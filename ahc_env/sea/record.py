@@ -13,7 +13,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ahc_env._validation import require_finite, require_positive
+from ahc_env.validation import require_finite, require_positive
 
 #: Highest derivative order offered by :meth:`SampledSignal.evaluate`.
 MAX_DERIVATIVE = 4

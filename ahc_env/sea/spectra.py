@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ahc_env._validation import require_positive
+from ahc_env.validation import require_positive
 
 
 @dataclass(frozen=True)

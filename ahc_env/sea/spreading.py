@@ -24,7 +24,7 @@ import math
 import numpy as np
 from scipy.special import gammaln
 
-from ahc_env._validation import require_positive
+from ahc_env.validation import require_positive
 
 #: Default width of the direction bins components are drawn on, deg.
 DIRECTION_BIN_DEG = 1.0

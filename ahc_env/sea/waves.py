@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ahc_env._validation import require_positive
+from ahc_env.validation import require_positive
 from ahc_env.sea.spectra import SeaState
 
 #: Relative bound on the truncated Taylor remainder of :func:`synthesize_elevation`.

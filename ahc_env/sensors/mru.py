@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import quad
 
-from ahc_env._validation import require_finite, require_positive
+from ahc_env.validation import require_finite, require_positive
 from ahc_env.sea.record import SampledSignal
 
 #: Standard gravity, m/s^2 (to state accelerometer figures in micro-g).

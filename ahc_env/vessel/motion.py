@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ahc_env._validation import require_finite, require_in_range, require_positive
+from ahc_env.validation import require_finite, require_in_range, require_positive
 from ahc_env.sea.record import SampledSignal
 from ahc_env.sea.spectra import SeaState
 from ahc_env.sea.spreading import direction_bins, draw_directions, require_spreading
