@@ -23,7 +23,7 @@ from baselines.base import Controller, LoopHistory, LoopInputs
 from baselines.causal_loop import LAW_MPC, check_finite_inputs, run_causal
 from baselines.ff_pd import FFPDConfig, ff_pd_gains
 from baselines.lqg import LQGConfig, kalman_gain
-from baselines.mpc import TUNED, MPCConfig, condense
+from baselines.mpc_qp import TUNED, MPCConfig, condense
 
 #: The MPC of ``mpc-predict``: ``mpc-tuned``'s weights and horizons.
 PREDICT = replace(TUNED, name="mpc-predict", preview=True, Np=80, Nc=40)
