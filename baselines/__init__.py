@@ -78,7 +78,7 @@ _REGISTRY: dict[str, Builder] = {
     "smc-eq37": _smc("smc-eq37", divide_by_ca3b=False),
     "smc-fd": _smc("smc-fd", derivatives="finite-difference"),
     "oracle": _oracle,
-    # causal: the MRU's samples up to now, a predictor identified from them (baselines.predictor)
+    # causal: the MRU's samples up to now, a predictor identified from them (ahc_env.sensors.predictor)
     "ff-pd": _ff_pd,
     "lqg": _lqg,
     "mpc-predict": _mpc_predict,

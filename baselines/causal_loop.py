@@ -8,7 +8,7 @@ the true plant: every model here is the controller's nominal one.
 
 One loop, one plant kernel (:func:`ahc_env.plant.step_inplace_nb`, 1 ms); every ``Ts`` the loop
 
-1. stores ``z(t_k)`` for the vessel-motion predictor (:mod:`baselines.predictor`): once
+1. stores ``z(t_k)`` for the vessel-motion predictor (:mod:`ahc_env.sensors.predictor`): once
    ``n_fit`` samples are in it fits the AR model, then refits every ``refit_every`` samples;
 2. estimates the rope length: a Kalman filter whose prediction is the odometer (the measured
    rope speed integrated by the trapezoidal rule at every plant step, which no model error
@@ -27,7 +27,7 @@ from ahc_env.numba_intrinsics import monotonic_ns
 from ahc_env.plant import step_inplace_nb
 from baselines.base import LoopHistory, LoopInputs, simulated_plant
 from baselines.qp import solve_qp_nb
-from baselines.predictor import ar_forecast_nb, ar_refit_nb, ar_update_nb
+from ahc_env.sensors.predictor import ar_forecast_nb, ar_refit_nb, ar_update_nb
 
 LAW_FF_PD = 0
 LAW_LQG = 1

@@ -8,7 +8,7 @@ which costs 0.3 point in rough seas (99.63 against 99.95 %, seed 7); on the satu
 (Hs 5 m, Tp 10.5 s, 100 deg, seed 7) Np 80 / Nc 40 scores 82.8 %, Np 60 / Nc 30 81.2 %.
 What differs is what it knows: the reference it previews is
 ``r_j = s - z_hat(t + j Ts)``, the setpoint commanded now and the AR forecast of the net heave
-(:mod:`baselines.predictor`, identified during the run from the MRU samples seen so far), and
+(:mod:`ahc_env.sensors.predictor`, identified during the run from the MRU samples seen so far), and
 the rope length is the Kalman estimate of :mod:`baselines.lqg`. So it is causal: it anticipates
 the swash limit on a forecast rather than on the true future. Until the predictor is fitted the
 ``ff-pd`` law runs.

@@ -23,7 +23,7 @@ import numpy as np
 
 import baselines
 from baselines.base import episode_loop_inputs
-from baselines.predictor import ARPredictor, ar_refit_nb, ar_update_nb, forecast_errors
+from ahc_env.sensors.predictor import ARPredictor, ar_refit_nb, ar_update_nb, forecast_errors
 from eval.scenarios import SEA_STATE_SCENARIOS, get_scenario
 
 #: Horizons of the forecast-accuracy table, s.

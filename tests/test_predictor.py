@@ -1,11 +1,11 @@
-"""The vessel-motion predictor (baselines.predictor): identification, forecasts, bad input."""
+"""The vessel-motion predictor (ahc_env.sensors.predictor): identification, forecasts, bad input."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from baselines.predictor import ARPredictor, ar_forecast_nb, forecast_errors
+from ahc_env.sensors.predictor import ARPredictor, ar_forecast_nb, forecast_errors
 
 
 def _ar_process(coef: np.ndarray, n: int, seed: int) -> np.ndarray:

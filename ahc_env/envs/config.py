@@ -29,7 +29,7 @@ RECORD_DT_S = 0.1
 #: sizes past it are refused with a ValueError before anything is allocated.
 MEMORY_CAP_BYTES = 4 * 2**30
 #: What the preview slots hold: the true future net heave, or the causal predictor's forecast of
-#: it from the MRU samples seen so far (baselines.predictor), which keeps an agent causal.
+#: it from the MRU samples seen so far (ahc_env.sensors.predictor), which keeps an agent causal.
 PREVIEW_SOURCES = ("true", "predicted")
 
 

@@ -16,6 +16,7 @@ from ahc_env.plant import WinchDiscretization, WinchParams, discretize
 from ahc_env.sea.record import SampledSignal
 from ahc_env.sea.spectra import SeaState
 from ahc_env.sensors.mru import MRUOutput, mru_measure
+from ahc_env.sensors.predictor import predicted_preview
 from ahc_env.vessel import CraneGeometry, expected_net_heave_rms, kcs_rao, simulate_vessel_motion
 from ahc_env.vessel.motion import expected_short_crested_rms
 from ahc_env.vessel.rao import RaoTable
@@ -39,7 +40,7 @@ class Episode:
         and its exact derivatives; otherwise the sensor model's output (:attr:`mru_output`).
     preview : ndarray, shape (n_steps + 1, preview_steps)
         ``z_winch`` at ``t + j preview_dt``, ``j = 1..preview_steps``, m: the true future, or with
-        ``preview="predicted"`` the forecast of :func:`baselines.predictor.predicted_preview`
+        ``preview="predicted"`` the forecast of :func:`ahc_env.sensors.predictor.predicted_preview`
         from the MRU samples at the control instants up to ``t``.
     disturbance : ndarray, shape (n_steps, n_sub)
         Acceleration on the rope (m/s^2), held over each plant step.
@@ -99,10 +100,6 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence) -> Episode:
     if not config.preview_steps:
         preview = np.zeros((t.size, 0))
     elif config.preview == "predicted":
-        # Lazy import: baselines imports this module (baselines.base), so a top-level import
-        # would be circular.
-        from baselines.predictor import predicted_preview
-
         preview = predicted_preview(mru[:, 0], config.control_dt, lead)
     else:
         preview = z.evaluate(t[:, None] + lead[None, :])

@@ -19,6 +19,9 @@ normal equations, because at 20 Hz a wave record's lagged samples are nearly col
 Nothing here knows the sea state: the model is the same for every scenario and learns only
 from the samples it is given.
 
+It lives in the env's layer (not in :mod:`baselines`) because the env itself uses it: the
+observation's ``preview="predicted"`` is :func:`predicted_preview` of the MRU samples.
+
 The state lives in flat float64 arrays so the compiled closed loops of the controllers
 (:mod:`baselines.lqg`, :mod:`baselines.mpc_predict`) run the very same kernels
 (:func:`ar_fit_nb`, :func:`ar_update_nb`, :func:`ar_refit_nb`, :func:`ar_forecast_nb`) as this class.
