@@ -31,6 +31,7 @@ import zlib
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 #: Command-line flag that allows unpickling (named in every refusal).
 TRUST_FLAG = "--trust-agent"
@@ -122,6 +123,7 @@ def _load(algo_cls: type, where: str, device: str, kwargs: dict[str, Any]) -> An
 
 @functools.lru_cache(maxsize=None)
 def _sb3_reads_weights_only() -> bool:
+    # Lazy: SB3 brings torch (about 1.1 s), and ahc-eval imports this module at start-up.
     from stable_baselines3.common import save_util
 
     try:
@@ -198,8 +200,6 @@ def _plain_or_class(value: Any, name: str, class_modules: tuple[str, ...], where
 
 def _space(key: str, kind: str, desc: dict[str, Any], where: str) -> Any:
     """A gymnasium Box or Discrete from SB3's description of it (shape, dtype, bounds as text)."""
-    from gymnasium import spaces
-
     if kind == "Discrete" and isinstance(desc.get("n"), int):
         return spaces.Discrete(desc["n"], start=int(desc.get("start", 0)))
     if kind != "Box":
@@ -228,6 +228,7 @@ def _array_text(text: Any, shape: tuple[int, ...], dtype: np.dtype) -> np.ndarra
 
 def _schedule(kind: str, desc: dict[str, Any]) -> Any:
     """Constant/linear SB3 schedules rebuilt from their printed fields; else a constant 0."""
+    # Lazy: SB3 brings torch (about 1.1 s), and ahc-eval imports this module at start-up.
     from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
 
     text = str(desc.get("value_schedule", "")) if kind == "FloatSchedule" else ""

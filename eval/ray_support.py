@@ -44,7 +44,7 @@ def _check_address(address: str) -> None:
 def ray_init(address: str | None = None, num_cpus: int | None = None) -> Any:
     """Start or join Ray once per process (a second call reuses the connection)."""
     require_ray("--executor ray")
-    import ray
+    import ray  # lazy: Ray is an optional extra
 
     if address is not None:
         _check_address(address)

@@ -20,7 +20,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import yaml
+
 from ahc_env.agent_card import algo_class
+from ahc_env.envs.config import AHCConfig
 
 #: Where the shipped hyperparameter files live.
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
@@ -50,21 +54,13 @@ class TrainConfig:
     raw: dict[str, Any] = field(default_factory=dict)
 
 
-def _yaml():
-    try:
-        import yaml
-    except ImportError:  # pragma: no cover - exercised only without PyYAML
-        raise ImportError("ahc-train reads YAML hyperparameter files: pip install pyyaml") from None
-    return yaml
-
-
 def read_yaml(path: str | Path) -> dict[str, Any]:
     """The whole file as a mapping (ValueError if it is not one)."""
     path = Path(path)
     if not path.exists():
         raise ValueError(f"config file {path} does not exist")
     try:
-        data = _yaml().safe_load(path.read_text())
+        data = yaml.safe_load(path.read_text())
     except Exception as exc:  # yaml.YAMLError and friends
         raise ValueError(f"config file {path} is not valid YAML: {exc}") from None
     if not isinstance(data, dict):
@@ -158,6 +154,7 @@ def _eval_python(text: str, key: str, source: str) -> Any:
 
 
 def _schedule(value: Any, key: str, source: str):
+    # Lazy: SB3 brings torch (about 1.1 s); ahc-train and ahc-tune parse their arguments first.
     from stable_baselines3.common.utils import LinearSchedule
 
     if isinstance(value, str):
@@ -217,7 +214,7 @@ def parse_entry(algo: str, entry: dict[str, Any], source: str) -> TrainConfig:
     cfg.env_kwargs = dict(env_kwargs)
     wrapper = entry.get("env_wrapper")
     if wrapper is not None:
-        from train.wrappers import VEC_EQUIVALENTS
+        from train.wrappers import VEC_EQUIVALENTS  # lazy: it imports SB3 and torch (about 1.1 s)
 
         if wrapper not in VEC_EQUIVALENTS:
             raise ValueError(f"{source}: env_wrapper {wrapper!r} is not one ahc-train knows: {sorted(VEC_EQUIVALENTS)}")
@@ -231,7 +228,7 @@ def parse_entry(algo: str, entry: dict[str, Any], source: str) -> TrainConfig:
     if isinstance(kwargs.get("train_freq"), list):
         kwargs["train_freq"] = tuple(kwargs["train_freq"])
     if entry.get("noise_type"):
-        import numpy as np
+        # Lazy: SB3 brings torch (about 1.1 s), needed only by an entry with action noise.
         from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 
         std = float(entry.get("noise_std", 0.1))
@@ -245,8 +242,6 @@ def parse_entry(algo: str, entry: dict[str, Any], source: str) -> TrainConfig:
 
 def check_env_kwargs(env_kwargs: dict[str, Any], source: str = "env_kwargs") -> None:
     """ValueError naming a bad or unknown AHC-v0 argument."""
-    from ahc_env.envs.config import AHCConfig
-
     try:
         AHCConfig.from_kwargs(**env_kwargs)
     except TypeError as exc:

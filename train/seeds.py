@@ -44,7 +44,7 @@ def train_seeds(kwargs: dict[str, Any], seeds: list[int], executor: str = "local
     base = kwargs.get("name") or str(kwargs["algo"]).lower()
     out = Path(kwargs.get("out", "runs"))
     if executor == "local":
-        from train.train import train
+        from train.train import train  # lazy: torch and SB3 load when training starts
 
         return [train(**{**kwargs, "seed": int(s), "name": seed_name(base, s)}) for s in seeds]
     from eval.ray_support import ray_init  # lazy: the optional extra

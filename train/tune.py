@@ -37,6 +37,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from train.config import ENV_ID, HYPERPARAMS_DIR, load_hyperparams, parse_entry, read_yaml
 from eval.ray_support import ray_init, require_ray
 
@@ -125,7 +127,7 @@ def load_search(path: str | Path) -> dict[str, Any]:
 
 
 def _tune_space(ranges: dict[str, tuple[str, list[Any]]]) -> dict[str, Any]:
-    from ray import tune
+    from ray import tune  # lazy: Ray is an optional extra
 
     make = {"uniform": lambda a: tune.uniform(a[0], a[1]), "loguniform": lambda a: tune.loguniform(a[0], a[1]),
             "choice": tune.choice, "randint": lambda a: tune.randint(int(a[0]), int(a[1]) + 1)}
@@ -141,8 +143,6 @@ def _plain(value: Any) -> Any:
 
 def write_best(path: Path, search: dict[str, Any], best: dict[str, Any], score: float) -> Path:
     """Write the best configuration as a zoo-format YAML keyed by env id (atomically)."""
-    import yaml
-
     entry = {**search["base_entry"], **{k: _plain(v) for k, v in best.items()}, "n_timesteps": search["timesteps"]}
     text = (f"# ahc-tune: best of {search['samples']} trials, validation mean {score:.3f} %\n"
             f"# base: {search['base']}; searched: {', '.join(search['ranges'])}\n"
@@ -159,6 +159,7 @@ def run_search(search: dict[str, Any], out: str | Path, ray_address: str | None 
                num_cpus: int | None = None, verbose: int = 0) -> tuple[dict[str, Any], float, Path]:
     """Run the search; return the best hyperparameters, their score and the written YAML."""
     require_ray("ahc-tune")
+    # Lazy: Ray (and Optuna) are an optional extra; train.train brings SB3 and torch (about 1.1 s).
     from ray import tune
     from ray.tune.schedulers import ASHAScheduler
     from ray.tune.search.optuna import OptunaSearch
