@@ -70,7 +70,7 @@ def load_sb3_zip(algo_cls: type, path: str | os.PathLike[str], *, trust: bool = 
     data = _read_data(where)
     if trust:
         return _load(algo_cls, where, device, kwargs)
-    if not _sb3_reads_weights_only():
+    if not sb3_reads_weights_only():
         raise ValueError(f"{where}: this stable_baselines3 reads .pth files without torch.load(weights_only=True); "
                          f"upgrade it, or pass {TRUST_FLAG} if you trust the file")
     custom = {}
@@ -122,7 +122,11 @@ def _load(algo_cls: type, where: str, device: str, kwargs: dict[str, Any]) -> An
 
 
 @functools.lru_cache(maxsize=None)
-def _sb3_reads_weights_only() -> bool:
+def sb3_reads_weights_only() -> bool:
+    """True when SB3's zip loader unpickles its tensors with ``torch.load(weights_only=True)``.
+
+    Read from the installed SB3's source, once per process.
+    """
     # Lazy: SB3 brings torch (about 1.1 s), and ahc-eval imports this module at start-up.
     from stable_baselines3.common import save_util
 

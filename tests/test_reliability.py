@@ -286,9 +286,9 @@ def _evil_copy(src: Path, dst: Path, marker: Path, fields=("ep_info_buffer", "ob
 
 
 def test_sb3_loads_weights_only():
-    from ahc_env.sb3_zip import _sb3_reads_weights_only
+    from ahc_env.sb3_zip import sb3_reads_weights_only
 
-    assert _sb3_reads_weights_only()
+    assert sb3_reads_weights_only()
 
 
 def test_an_evil_zip_runs_nothing_untrusted(clean_zip, tmp_path):
