@@ -26,7 +26,7 @@ import numpy as np
 from ahc_env.numba_intrinsics import monotonic_ns
 from ahc_env.plant import step_inplace_nb
 from baselines.base import LoopHistory, LoopInputs, simulated_plant
-from baselines.qp import solve_qp_nb
+from baselines.qp import qp_workspace_nb, solve_qp_nb
 from ahc_env.sensors.predictor import ar_forecast_nb, ar_refit_nb, ar_update_nb
 
 LAW_FF_PD = 0
@@ -90,10 +90,7 @@ def causal_loop(law, steps_per, ref, setpoint, noise, dist, plant_coef, u_limit,
     m = G.shape[0]
     g = np.zeros(nc)
     h = np.zeros(m)
-    U = np.zeros(nc)
-    lam = np.zeros(m)
-    active = np.zeros(nc, dtype=np.int64)
-    qp_work = np.zeros((nc + 1, nc + 5))
+    U, lam, active, qp_work = qp_workspace_nb(nc, m)
     u = 0.0
     k_ctl = 0
     for k in range(n):

@@ -57,7 +57,7 @@ from ahc_env.plant import WinchParams, step_inplace_nb
 
 from baselines.base import Controller, LoopHistory, LoopInputs, simulated_plant
 from baselines.mpc_qp import CAUSAL, CONFIGS, PAPER, TUNED, CondensedQP, MPCConfig, condense
-from baselines.qp import QP_OK, solve_qp_nb
+from baselines.qp import QP_OK, qp_workspace_nb, solve_qp_nb
 
 __all__ = ["MPCConfig", "CondensedQP", "MPCController", "CONFIGS", "PAPER", "CAUSAL", "TUNED", "make_mpc",
            "condense", "simulate_mpc_nb"]
@@ -82,10 +82,7 @@ def simulate_mpc_nb(ref, noise, dist, steps_per, n_p, preview, Fx, Fr, r_w, J, G
     rvec = np.zeros(n_p)
     g = np.zeros(nc)
     h = np.zeros(m)
-    U = np.zeros(nc)
-    lam = np.zeros(m)
-    active = np.zeros(nc, dtype=np.int64)
-    work = np.zeros((nc + 1, nc + 5))
+    U, lam, active, work = qp_workspace_nb(nc, m)
     u = 0.0
     u_prev = 0.0
     plant_viol = 0

@@ -17,7 +17,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["QP_OK", "QP_INFEASIBLE", "QP_MAX_ITER", "solve_qp_nb", "solve_qp"]
+__all__ = ["QP_OK", "QP_INFEASIBLE", "QP_MAX_ITER", "qp_workspace_nb", "solve_qp_nb", "solve_qp"]
 
 #: Status codes returned by :func:`solve_qp_nb` and :func:`solve_qp`: solved.
 QP_OK = 0
@@ -27,6 +27,14 @@ QP_INFEASIBLE = 1
 QP_MAX_ITER = 2
 
 
+@numba.njit(cache=True)
+def qp_workspace_nb(n, m):
+    """Zeroed output and scratch buffers of :func:`solve_qp_nb` for ``n`` variables, ``m`` constraints.
+
+    Returns ``(x, lam, active, work)`` of shapes ``(n,)``, ``(m,)``, ``(n,)`` int64 and
+    ``(n + 1, n + 5)``: allocate them once, outside a compiled loop's solves.
+    """
+    return np.zeros(n), np.zeros(m), np.zeros(n, dtype=np.int64), np.zeros((n + 1, n + 5))
 
 
 @numba.njit(cache=True)
@@ -218,10 +226,7 @@ def solve_qp(H, g, G, h, max_iter: int = 200):
     L = np.linalg.cholesky(0.5 * (H + H.T))
     J = np.ascontiguousarray(np.linalg.solve(L, np.eye(n)).T)
     Gt = np.ascontiguousarray(G @ J)
-    x = np.empty(n)
-    lam = np.empty(G.shape[0])
-    active = np.zeros(n, dtype=np.int64)
-    work = np.zeros((n + 1, n + 5))
+    x, lam, active, work = qp_workspace_nb(n, G.shape[0])
     status, _, it = solve_qp_nb(J, G, Gt, np.ascontiguousarray(h, dtype=float),
                                 np.ascontiguousarray(g, dtype=float), x, lam, active, work, max_iter)
     return x, lam, int(status), int(it)
