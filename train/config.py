@@ -24,7 +24,6 @@ import numpy as np
 import yaml
 
 from ahc_env.agent_card import algo_class
-from ahc_env.envs.config import AHCConfig
 
 #: Where the shipped hyperparameter files live.
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
@@ -242,6 +241,10 @@ def parse_entry(algo: str, entry: dict[str, Any], source: str) -> TrainConfig:
 
 def check_env_kwargs(env_kwargs: dict[str, Any], source: str = "env_kwargs") -> None:
     """ValueError naming a bad or unknown AHC-v0 argument."""
+    # Lazy: the ahc_env.envs package costs about 0.9 s (the env, its kernels, its registration),
+    # and ahc-tune imports this module before it parses its arguments.
+    from ahc_env.envs.config import AHCConfig
+
     try:
         AHCConfig.from_kwargs(**env_kwargs)
     except TypeError as exc:
