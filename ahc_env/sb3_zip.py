@@ -31,6 +31,7 @@ import zlib
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 #: Command-line flag that allows unpickling (named in every refusal).
 TRUST_FLAG = "--trust-agent"
@@ -69,7 +70,7 @@ def load_sb3_zip(algo_cls: type, path: str | os.PathLike[str], *, trust: bool = 
     data = _read_data(where)
     if trust:
         return _load(algo_cls, where, device, kwargs)
-    if not _sb3_reads_weights_only():
+    if not sb3_reads_weights_only():
         raise ValueError(f"{where}: this stable_baselines3 reads .pth files without torch.load(weights_only=True); "
                          f"upgrade it, or pass {TRUST_FLAG} if you trust the file")
     custom = {}
@@ -121,7 +122,12 @@ def _load(algo_cls: type, where: str, device: str, kwargs: dict[str, Any]) -> An
 
 
 @functools.lru_cache(maxsize=None)
-def _sb3_reads_weights_only() -> bool:
+def sb3_reads_weights_only() -> bool:
+    """True when SB3's zip loader unpickles its tensors with ``torch.load(weights_only=True)``.
+
+    Read from the installed SB3's source, once per process.
+    """
+    # Lazy: SB3 brings torch (about 1.1 s), and ahc-eval imports this module at start-up.
     from stable_baselines3.common import save_util
 
     try:
@@ -198,8 +204,6 @@ def _plain_or_class(value: Any, name: str, class_modules: tuple[str, ...], where
 
 def _space(key: str, kind: str, desc: dict[str, Any], where: str) -> Any:
     """A gymnasium Box or Discrete from SB3's description of it (shape, dtype, bounds as text)."""
-    from gymnasium import spaces
-
     if kind == "Discrete" and isinstance(desc.get("n"), int):
         return spaces.Discrete(desc["n"], start=int(desc.get("start", 0)))
     if kind != "Box":
@@ -228,6 +232,7 @@ def _array_text(text: Any, shape: tuple[int, ...], dtype: np.dtype) -> np.ndarra
 
 def _schedule(kind: str, desc: dict[str, Any]) -> Any:
     """Constant/linear SB3 schedules rebuilt from their printed fields; else a constant 0."""
+    # Lazy: SB3 brings torch (about 1.1 s), and ahc-eval imports this module at start-up.
     from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
 
     text = str(desc.get("value_schedule", "")) if kind == "FloatSchedule" else ""

@@ -8,7 +8,7 @@ the true plant: every model here is the controller's nominal one.
 
 One loop, one plant kernel (:func:`ahc_env.plant.step_inplace_nb`, 1 ms); every ``Ts`` the loop
 
-1. stores ``z(t_k)`` for the vessel-motion predictor (:mod:`baselines.predictor`): once
+1. stores ``z(t_k)`` for the vessel-motion predictor (:mod:`ahc_env.sensors.predictor`): once
    ``n_fit`` samples are in it fits the AR model, then refits every ``refit_every`` samples;
 2. estimates the rope length: a Kalman filter whose prediction is the odometer (the measured
    rope speed integrated by the trapezoidal rule at every plant step, which no model error
@@ -26,8 +26,8 @@ import numpy as np
 from ahc_env.numba_intrinsics import monotonic_ns
 from ahc_env.plant import step_inplace_nb
 from baselines.base import LoopHistory, LoopInputs, simulated_plant
-from baselines.qp import solve_qp_nb
-from baselines.predictor import ar_forecast_nb, ar_refit_nb, ar_update_nb
+from baselines.qp import qp_workspace_nb, solve_qp_nb
+from ahc_env.sensors.predictor import ar_forecast_nb, ar_refit_nb, ar_update_nb
 
 LAW_FF_PD = 0
 LAW_LQG = 1
@@ -90,10 +90,7 @@ def causal_loop(law, steps_per, ref, setpoint, noise, dist, plant_coef, u_limit,
     m = G.shape[0]
     g = np.zeros(nc)
     h = np.zeros(m)
-    U = np.zeros(nc)
-    lam = np.zeros(m)
-    active = np.zeros(nc, dtype=np.int64)
-    qp_work = np.zeros((nc + 1, nc + 5))
+    U, lam, active, qp_work = qp_workspace_nb(nc, m)
     u = 0.0
     k_ctl = 0
     for k in range(n):

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ahc_env._validation import checked_keywords, require_finite, require_in_range, require_int, require_positive
+from ahc_env.validation import checked_keywords, require_finite, require_in_range, require_int, require_positive
 from ahc_env.plant import WinchParams
 from ahc_env.sea.noise import PAPER_DISTURBANCE, PAPER_NOISE, FlatBand
 from ahc_env.sea.spreading import require_spreading
@@ -29,7 +29,7 @@ RECORD_DT_S = 0.1
 #: sizes past it are refused with a ValueError before anything is allocated.
 MEMORY_CAP_BYTES = 4 * 2**30
 #: What the preview slots hold: the true future net heave, or the causal predictor's forecast of
-#: it from the MRU samples seen so far (baselines.predictor), which keeps an agent causal.
+#: it from the MRU samples seen so far (ahc_env.sensors.predictor), which keeps an agent causal.
 PREVIEW_SOURCES = ("true", "predicted")
 
 
