@@ -122,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         check_args(args)
         seeds = check_seed_args(args, argv)
-        from train.config import load_hyperparams
+        from train.config import load_hyperparams  # lazy: ~0.15 s; --help and argument errors stay fast
 
         load_hyperparams(args.algo, args.config)  # every config value, before any work
         if seeds is not None and args.executor == "ray":
@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ahc-train: error: {exc}", file=sys.stderr)
         return 2
     if seeds is not None:
-        from train.seeds import train_seeds
+        from train.seeds import train_seeds  # lazy: it brings Ray's task wrapper only when --seeds is given
 
         kwargs = dict(algo=args.algo, config=str(Path(args.config).resolve()) if args.config else None,
                       timesteps=args.timesteps, n_envs=args.n_envs, out=args.out, name=args.name,
@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         if not args.quiet:
             print(f"trained {len(paths)} agents: " + ", ".join(str(p) for p in paths))
         return 0
-    from train.train import command_line, plot_curve, train
+    from train.train import command_line, plot_curve, train  # lazy: torch and SB3 (about 1.1 s)
 
     try:
         path = train(args.algo, config=args.config, timesteps=args.timesteps, seed=args.seed, n_envs=args.n_envs,
@@ -168,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def command_line_of(argv: list[str] | None) -> str:
     """The command as the card records it."""
-    from train.train import command_line
+    from train.train import command_line  # lazy: torch and SB3 (about 1.1 s)
 
     return command_line() if argv is None else "ahc-train " + " ".join(argv)
 
