@@ -171,3 +171,24 @@ def test_evaluation_imports_no_training_code_and_no_torch():
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip() == "[]"
+
+
+def test_each_layer_imports_only_the_layers_below_it():
+    """ahc_env (the env and its physics) imports none of baselines, eval, train; baselines none of
+    eval, train; eval not train. Every module of each package is imported in a fresh process
+    (Capytaine's optional ``hydro`` package aside) and the packages it pulled in are listed."""
+    code = textwrap.dedent("""
+        import importlib, pkgutil, sys
+        layer, forbidden = sys.argv[1], sys.argv[2].split(",")
+        package = importlib.import_module(layer)
+        for info in pkgutil.walk_packages(package.__path__, layer + "."):
+            if ".hydro" not in info.name and not info.name.endswith("__main__"):
+                importlib.import_module(info.name)
+        print(sorted({m.split(".")[0] for m in sys.modules} & set(forbidden)))
+    """)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    for layer, forbidden in (("ahc_env", "baselines,eval,train"), ("baselines", "eval,train"), ("eval", "train")):
+        proc = subprocess.run([sys.executable, "-c", code, layer, forbidden], cwd=ROOT, env=env,
+                              capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        assert proc.stdout.strip() == "[]", (layer, proc.stdout)
