@@ -225,13 +225,18 @@ def leaderboard_chart(rank_rows: Sequence[dict[str, Any]], path: str | os.PathLi
         r_err = np.vstack([r_mid - np.clip(100.0 - high[has], 1e-6, None), np.clip(100.0 - low[has], 1e-6, None) - r_mid])
         a2.errorbar(r_mid, y[has], xerr=r_err, fmt="o", color="k", ms=3, capsize=3, lw=1)
     a2.set_xscale("log")
+    # plain numbers at 1-2-5 steps: the default minor labels of a short decade overlap
+    a2.xaxis.set_major_locator(plt.LogLocator(subs=(1.0, 2.0, 5.0)))
+    a2.xaxis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+    a2.xaxis.set_minor_formatter(plt.NullFormatter())
     a2.set_xlabel("residual motion, 100 - composite (%), log")
     a2.grid(axis="x", alpha=0.3, which="both")
     for k in KNOWLEDGE:
         a1.bar(0, 0, color=KNOWLEDGE_COLOURS[k], label=k)
-    a1.legend(fontsize=8, loc="lower left")
+    handles, labels = a1.get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=8, loc="lower center", ncol=len(labels), frameon=False)
     fig.suptitle("Leaderboard: composite heave compensation over the suite")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.05, 1.0, 1.0))  # room for the legend below the panels
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path).name
