@@ -148,17 +148,12 @@ class ObsNormalizer:
         return np.clip((observation - self.mean) / self.scale, -self.clip, self.clip).astype(np.float32)
 
 
-class NormalizedModel:
-    """An SB3 model behind its observation normaliser: ``predict`` takes raw env observations
-    (one or a batch), as the leaderboard's runner gives them."""
+class NormalizingPredictor:
+    """SB3's ``predict`` on raw env observations, through ``self.normalizer`` (None: the policy
+    normalises itself) to ``self.model``."""
 
-    supports_batch = True
-
-    def __init__(self, model: Any, normalizer: ObsNormalizer | None, name: str = "model",
-                 env_kwargs: dict[str, Any] | None = None, knowledge: str = "causal") -> None:
-        self.model, self.normalizer, self.name = model, normalizer, name
-        self.env_kwargs = dict(env_kwargs or {})
-        self.knowledge = check_knowledge(knowledge, f"model {name!r}")
+    model: Any
+    normalizer: ObsNormalizer | None
 
     def normalize(self, observation: np.ndarray) -> np.ndarray:
         """The observation as the network saw it in training."""
@@ -170,8 +165,22 @@ class NormalizedModel:
                                   episode_start=episode_start, deterministic=deterministic)
 
 
+class NormalizedModel(NormalizingPredictor):
+    """An SB3 model behind its observation normaliser: ``predict`` takes raw env observations
+    (one or a batch), as the leaderboard's runner gives them."""
+
+    supports_batch = True
+
+    def __init__(self, model: Any, normalizer: ObsNormalizer | None, name: str = "model",
+                 env_kwargs: dict[str, Any] | None = None, knowledge: str = "causal") -> None:
+        self.model, self.normalizer, self.name = model, normalizer, name
+        self.env_kwargs = dict(env_kwargs or {})
+        self.knowledge = check_knowledge(knowledge, f"model {name!r}")
+
+
+
 @dataclass
-class Agent:
+class Agent(NormalizingPredictor):
     """A loaded SB3 model with its card; ``predict`` has SB3's signature.
 
     Attributes
@@ -207,14 +216,6 @@ class Agent:
     def preview_s(self) -> float:
         return float(self.env_kwargs.get("preview_steps", 0)) * float(self.env_kwargs.get("preview_dt", 0.5))
 
-    def normalize(self, observation: np.ndarray) -> np.ndarray:
-        """The observation as the network saw it in training."""
-        return observation if self.normalizer is None else self.normalizer(observation)
-
-    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        return self.model.predict(self.normalize(np.asarray(observation, dtype=np.float32)), state=state,
-                                  episode_start=episode_start, deterministic=deterministic)
 
 
 def read_card(path: str | os.PathLike[str]) -> dict[str, Any]:
