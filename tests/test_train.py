@@ -12,12 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import ahc_env
 from ahc_env.agent_card import load_agent, shipped_agents
 from ahc_env.envs.ahc_env import episode_seed
 from eval.harness import run
 from eval.scenarios import EVAL_ENTROPY, eval_seed, get_scenario
-from train.config import HYPERPARAMS_DIR, load_hyperparams, read_yaml
 from train.checkpoint import check_model_spaces
+from train.config import HYPERPARAMS_DIR, load_hyperparams, read_yaml
 from train.train import train, validation_seed
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,6 +58,12 @@ def test_cli_trains_a_loadable_agent(algo, tmp_path):
     # The statistics are inside the policy; the card keeps them for a resumed run.
     assert card["obs_normalization"] is None and card["normalization"] == "in-policy"
     assert len(card["training"]["obs_stats"]["mean"]) == 9
+    # Provenance without the machine's paths: the tmp config and --out are outside the repository
+    # and the working directory, so only their names are kept.
+    assert absolute_paths(card) == [], absolute_paths(card)
+    assert card["training"]["config"] == f"{algo}.yml [AHC-v0]"
+    assert card["training"]["package_version"] == ahc_env.__version__
+    assert card["training"]["git_commit"] is None or len(card["training"]["git_commit"]) == 40
     assert (tmp_path / f"{algo}_curve.csv").read_text().startswith("timesteps,wall_s,slight,moderate,rough,mean")
     assert (tmp_path / f"{algo}_curve.png").exists() and (tmp_path / f"{algo}_best.zip").exists()
     agent = load_agent(zip_path)
@@ -100,9 +107,33 @@ def test_shipped_agent_scores_what_it_was_measured_at(name):
         assert floor < pct < 100.0, (sea, pct)
 
 
+def absolute_paths(card, where="card"):
+    """Every string in a card that names an absolute path (a machine's folder)."""
+    if isinstance(card, dict):
+        return [p for k, v in card.items() for p in absolute_paths(v, f"{where}.{k}")]
+    if isinstance(card, list):
+        return [p for i, v in enumerate(card) for p in absolute_paths(v, f"{where}[{i}]")]
+    if isinstance(card, str) and any(w.startswith(("/", "~")) for w in card.split()):
+        return [f"{where}: {card}"]
+    return []
+
+
+def test_portable_paths_and_commands():
+    from train.train import REPO_ROOT, portable_command, portable_path, portable_source
+
+    assert portable_path(REPO_ROOT / "train" / "hyperparams" / "ppo.yml") == "train/hyperparams/ppo.yml"
+    assert portable_path("/nowhere/runs/x/ppo.zip") == "ppo.zip"
+    assert portable_path("runs/ppo") == "runs/ppo"
+    assert portable_command("ahc-train --algo ppo --out /nowhere/runs/p1 --plot") == "ahc-train --algo ppo --out p1 --plot"
+    assert portable_source(f"{REPO_ROOT}/train/hyperparams/sac.yml [AHC-v0] + overrides") == \
+        "train/hyperparams/sac.yml [AHC-v0] + overrides"
+
+
 def test_shipped_cards_are_complete():
     for name, path in shipped_agents().items():
         card = json.loads(path.with_suffix(".json").read_text())
+        assert absolute_paths(card) == [], absolute_paths(card)
+        assert card["training"]["package_version"] and len(card["training"]["git_commit"]) == 40, name
         assert card["training"]["command"].startswith("ahc-train"), name
         assert card["training"]["timesteps"] > 0 and card["training"]["wall_s"] > 0, name
         assert path.stat().st_size < 1_500_000, f"{name}.zip is {path.stat().st_size} bytes"

@@ -20,6 +20,7 @@ import json
 import os
 import platform
 import shlex
+import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -34,6 +35,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecNormalize
 
+import ahc_env
 from ahc_env.agent_card import (ALGOS, IN_POLICY, NormalizedModel, ObsNormalizer, algo_class, file_sha256,
                                 verified_shipped, write_card as write_card_file)
 from ahc_env.envs.ahc_env import episode_seed
@@ -278,7 +280,8 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
     env = make_train_env(cfg, n_envs, seed)
     cls = algo_class(algo)
     training: dict[str, Any] = {
-        "command": command or f"ahc-train --algo {algo}", "seed": seed, "n_envs": n_envs, "config": cfg.source,
+        "command": portable_command(command or f"ahc-train --algo {algo}"), "seed": seed, "n_envs": n_envs,
+        "config": portable_source(cfg.source), "package_version": ahc_env.__version__, "git_commit": git_commit(),
         "hyperparams": cfg.raw, "sb3": stable_baselines3.__version__, "torch": torch.__version__,
         "python": platform.python_version(), "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, 1 torch thread",
     }
@@ -297,7 +300,8 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
                 if card.get("normalization") == IN_POLICY:
                     set_policy_normalization(model.policy, None)  # VecNormalize normalises now, not twice
             training["wall_s_before"] = float(card.get("training", {}).get("wall_s", 0.0))
-            training["resumed_from"] = {"path": str(resume), "timesteps": card.get("training", {}).get("timesteps")}
+            training["resumed_from"] = {"path": portable_path(resume),
+                                        "timesteps": card.get("training", {}).get("timesteps")}
         if find_vecnormalize(env) is not None and any(not ex.is_identity() for ex in normalizing_extractors(model.policy)):
             raise ValueError(f"checkpoint {resume} normalises inside its policy but has no card with the statistics "
                              f"beside it; VecNormalize would normalise a second time")
@@ -362,3 +366,48 @@ def plot_curve(csv_path: str | os.PathLike[str], png_path: str | os.PathLike[str
 
 def command_line() -> str:
     return "ahc-train " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+#: The repository (or site-packages) folder that holds the ``train`` package: cards record paths
+#: relative to it, so a card says the same on every machine.
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+def portable_path(path: str | os.PathLike[str]) -> str:
+    """``path`` as a card records it: relative to the repository root, else to the working
+    directory, else its file name alone (an agent's card must not carry a machine's paths)."""
+    p = Path(path)
+    if not p.is_absolute():
+        return os.fspath(p)
+    for base in (REPO_ROOT, Path.cwd().resolve()):
+        try:
+            return os.fspath(p.resolve().relative_to(base))
+        except ValueError:
+            continue
+    return p.name
+
+
+def portable_command(command: str) -> str:
+    """``command`` with every absolute path in it made :func:`portable_path`."""
+    try:
+        words = shlex.split(command)
+    except ValueError:
+        return command
+    return " ".join(shlex.quote(portable_path(w)) if w.startswith("/") else shlex.quote(w) for w in words)
+
+
+def portable_source(source: str) -> str:
+    """A config's source (``PATH [AHC-v0]``, maybe ``+ overrides``) with its path made portable."""
+    path, sep, rest = source.partition(" [")
+    return portable_path(path) + sep + rest
+
+
+def git_commit() -> str | None:
+    """The commit of the checkout the package runs from (None outside a git checkout)."""
+    try:
+        out = subprocess.run(["git", "-C", os.fspath(REPO_ROOT), "rev-parse", "HEAD"], capture_output=True,
+                             text=True, timeout=5, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    commit = out.stdout.strip()
+    return commit if out.returncode == 0 and len(commit) == 40 else None
