@@ -22,9 +22,10 @@ import numba
 import numpy as np
 
 import baselines
-from baselines.base import episode_loop_inputs
+from ahc_env.envs.episode import measured_heave
 from ahc_env.sensors.predictor import ARPredictor, ar_refit_nb, ar_update_nb, forecast_errors
-from eval.scenarios import SEA_STATE_SCENARIOS, get_scenario
+from baselines.base import episode_loop_inputs
+from eval.scenarios import HARD_SCENARIOS, SEA_STATE_SCENARIOS, get_scenario
 
 #: Horizons of the forecast-accuracy table, s.
 FORECAST_HORIZONS_S = (0.5, 1.0, 2.0, 4.0, 8.0)
@@ -87,13 +88,18 @@ def main() -> None:
 
 
 def forecast_table() -> None:
-    """Markdown table of the predictor's rms forecast error (% of the signal's rms)."""
-    print("| sea | " + " | ".join(f"{h:g} s" for h in FORECAST_HORIZONS_S) + " |")
+    """Markdown table of the predictor's rms forecast error (% of the signal's rms).
+
+    The predictor forecasts what it is fed, the motion sensor's heave (the exact net heave under
+    the ideal sensor); the error is that of its own signal, so under the realistic MRU the
+    sensor's error comes on top (see ``python -m eval.sensor_table``).
+    """
+    print("| scenario | " + " | ".join(f"{h:g} s" for h in FORECAST_HORIZONS_S) + " |")
     print("|---|" + "---:|" * len(FORECAST_HORIZONS_S))
-    for name in SEA_STATE_SCENARIOS:
+    for name in SEA_STATE_SCENARIOS + HARD_SCENARIOS:
         scenario = get_scenario(name)
         episode = scenario.episode(0)
-        z = episode.net_heave.evaluate(np.arange(0.0, scenario.window()[1], 0.05), 0)
+        z = measured_heave(episode, np.arange(0.0, scenario.window()[1], 0.05))[:, 0]
         err = forecast_errors(z, 0.05, 600, FORECAST_HORIZONS_S)
         print(f"| {name} | " + " | ".join(f"{100 * err[h]:.2g}" for h in FORECAST_HORIZONS_S) + " |")
 
