@@ -141,8 +141,7 @@ class AHCConfig:
             raise ValueError(f"preview must be one of {list(PREVIEW_SOURCES)}, got {preview!r}")
         if preview == "predicted" and preview_steps == 0:
             raise ValueError('preview="predicted" needs preview_steps >= 1 (the forecast fills the preview slots)')
-        preview_source = preview
-        preview = require_positive("preview_dt", preview_dt, "s")
+        lead_s = require_positive("preview_dt", preview_dt, "s")
         if randomize is not None:
             randomize = _validate_randomize(randomize)
         if setpoint_step is not None:
@@ -153,7 +152,7 @@ class AHCConfig:
             if not (0 <= t_on < t_off and all(map(math.isfinite, (t_on, t_off, height)))):
                 raise ValueError(f"setpoint_step needs 0 <= t_on_s < t_off_s and a finite height, got {setpoint_step!r}")
             setpoint_step = (t_on, t_off, height)
-        record = max(require_positive("record_s", record_s, "s"), episode + preview * preview_steps + 1.0)
+        record = max(require_positive("record_s", record_s, "s"), episode + lead_s * preview_steps + 1.0)
         record = math.ceil(record / RECORD_DT_S - 1e-9) * RECORD_DT_S
         _check_memory(episode, control, sim, preview_steps, record)
         table = _rao(rao)
@@ -163,11 +162,11 @@ class AHCConfig:
             disturbance=disturbance_band, noise=noise_band,
             winch=params, crane=geometry, rao=table,
             command_scale=require_positive("command_scale", command_scale),
-            preview_steps=int(preview_steps), preview_dt=preview, randomize=randomize,
+            preview_steps=int(preview_steps), preview_dt=lead_s, randomize=randomize,
             rope_travel_m=require_positive("rope_travel_m", rope_travel_m, "m"),
             command_penalty=require_in_range("command_penalty", command_penalty, 0.0, 1e3),
             record_s=record, setpoint_step=setpoint_step,
-            mru=sensor, spreading_s=require_spreading(spreading_s), preview=preview_source,
+            mru=sensor, spreading_s=require_spreading(spreading_s), preview=preview,
         )
 
     @property
