@@ -57,13 +57,18 @@ class LoopInputs:
         nominal model (``Controller.nominal``) and never reads this; only the oracle, whose
         class is to know the truth, may. The closed loops simulate it through
         :func:`simulated_plant`, the one place that reads it for them.
-    measured_reference : ndarray, shape (3, n + 1)
-        The reference as the motion sensor shows it at the plant instants: row 0
-        ``-z_m + setpoint``, rows 1-2 ``-dz_m/dt``, ``-d2z_m/dt2`` with ``z_m`` and its
-        derivatives the MRU's heave (m), heave rate (m/s) and acceleration (m/s^2)
-        (:func:`ahc_env.envs.episode.measured_heave`). The same layout as ``reference[:3]``:
-        what every causal controller feeds on. With the ideal sensor (the default, ``None``
-        given) it *is* ``reference[:3]`` (a view), so nothing changes bit for bit.
+    sensor_reference : ndarray, shape (3, n + 1), or None
+        The reference as a non-ideal motion sensor shows it (``None``: the ideal sensor); read it
+        as :attr:`measured_reference`, which is derived, so a ``dataclasses.replace`` of the
+        reference cannot leave a stale copy behind.
+
+    The reference as the motion sensor shows it at the plant instants,
+    :attr:`measured_reference` (shape (3, n + 1)): row 0
+    ``-z_m + setpoint``, rows 1-2 ``-dz_m/dt``, ``-d2z_m/dt2`` with ``z_m`` and its
+    derivatives the MRU's heave (m), heave rate (m/s) and acceleration (m/s^2)
+    (:func:`ahc_env.envs.episode.measured_heave`). The same layout as ``reference[:3]``:
+    what every causal controller feeds on. With the ideal sensor it *is* ``reference[:3]`` (a
+    view), so nothing changes bit for bit.
     """
 
     dt_s: float
@@ -74,14 +79,18 @@ class LoopInputs:
     disturbance: np.ndarray
     noise: np.ndarray
     plant: WinchParams
-    measured_reference: np.ndarray | None = None
+    sensor_reference: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        if self.measured_reference is None:
-            object.__setattr__(self, "measured_reference", self.reference[:3])
-        elif self.measured_reference.shape != (3, self.t_s.size):
-            raise ValueError(f"measured_reference must have shape {(3, self.t_s.size)}, "
-                             f"got {self.measured_reference.shape}")
+        if self.sensor_reference is not None and self.sensor_reference.shape != (3, self.t_s.size):
+            raise ValueError(f"sensor_reference must have shape {(3, self.t_s.size)}, "
+                             f"got {self.sensor_reference.shape}")
+
+    @property
+    def measured_reference(self) -> np.ndarray:
+        """The reference as the motion sensor shows it, shape (3, n + 1) (see the class)."""
+        sensed = self.sensor_reference
+        return self.reference[:3] if sensed is None else sensed
 
     @property
     def n_steps(self) -> int:

@@ -72,7 +72,7 @@ def test_causal_future_changes_do_not_change_past_commands(name, moderate_inputs
     cut = int(round(100.0 / inp.dt_s))
     ref = inp.reference.copy()
     ref[:, cut:] *= 1.5
-    altered = dataclasses.replace(inp, reference=ref, z_winch=-ref[0] + inp.setpoint, measured_reference=None)
+    altered = dataclasses.replace(inp, reference=ref, z_winch=-ref[0] + inp.setpoint)
     a = baselines.make(name).run(inp)
     b = baselines.make(name).run(altered)
     np.testing.assert_array_equal(a.command[:cut], b.command[:cut])
