@@ -67,7 +67,7 @@ def load_sb3_zip(algo_cls: type, path: str | os.PathLike[str], *, trust: bool = 
         entry prediction needs that cannot be rebuilt without unpickling (names ``--trust-agent``).
     """
     where = os.fspath(path)
-    data = _read_data(where)
+    data = read_sb3_data(where)
     if trust:
         return _load(algo_cls, where, device, kwargs)
     if not sb3_reads_weights_only():
@@ -86,8 +86,9 @@ def _refuse(where: str, why: str) -> ValueError:
                       f"pass {TRUST_FLAG} only if you trust it")
 
 
-def _read_data(where: str) -> dict[str, Any]:
-    """The zip's ``data`` JSON after checking every member's CRC (one-line ValueError)."""
+def read_sb3_data(where: str) -> dict[str, Any]:
+    """An SB3 zip's ``data`` JSON (plain text: nothing is unpickled), after checking every
+    member's CRC; a one-line ValueError for a file that is missing, damaged or no SB3 zip."""
     if not os.path.isfile(where):
         raise ValueError(f"agent zip {where!r} is not a file")
     try:

@@ -29,9 +29,7 @@ import base64
 import hashlib
 import importlib
 import inspect
-import json
 import os
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,6 +43,7 @@ from ahc_env.agent_card import (ALGOS, Agent, check_obs_stats, check_spaces, fil
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import observation_bounds
 from ahc_env.policy import check_knowledge
+from ahc_env.sb3_zip import read_sb3_data
 from baselines.base import Controller
 
 #: Env arguments that belong to a policy's interface (what it observes and how it acts); the
@@ -149,10 +148,9 @@ def zip_policy_module(path: str | os.PathLike[str]) -> str | None:
     ``__module__`` SB3 writes beside the pickle, else the module name inside the pickle's bytes,
     which is read as text, never unpickled); ``None`` when it does not say."""
     try:
-        with zipfile.ZipFile(path) as zf:
-            desc = json.loads(zf.read("data")).get("policy_class")
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise ValueError(f"agent {os.fspath(path)}: not a readable SB3 zip ({type(exc).__name__}: {exc})") from None
+        desc = read_sb3_data(os.fspath(path)).get("policy_class")
+    except ValueError as exc:
+        raise ValueError(f"agent {os.fspath(path)}: not a readable SB3 zip ({exc})") from None
     if not isinstance(desc, dict):
         return None
     blob = desc.get(":serialized:")

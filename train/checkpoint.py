@@ -9,16 +9,14 @@ training unpickles it, which is why ``--resume`` asks for ``--trust-agent`` (see
 
 from __future__ import annotations
 
-import json
 import os
-import zipfile
-import zlib
 from pathlib import Path
 
 import torch
 from stable_baselines3.common.utils import FloatSchedule
 
 from ahc_env.agent_card import space_mismatches
+from ahc_env.sb3_zip import read_sb3_data
 from train.config import ENV_ID, TrainConfig
 
 
@@ -51,11 +49,10 @@ def checkpoint_timesteps(path: str | os.PathLike[str]) -> int | None:
     JSON: nothing is unpickled), or ``None`` where the zip does not say; a file that is not a
     readable zip is left to the loader's own one-line error."""
     try:
-        with zipfile.ZipFile(path) as archive:
-            data = json.loads(archive.read("data").decode("utf-8"))
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError, zlib.error):
+        data = read_sb3_data(os.fspath(path))
+    except ValueError:
         return None
-    steps = data.get("num_timesteps") if isinstance(data, dict) else None
+    steps = data.get("num_timesteps")
     return int(steps) if isinstance(steps, (int, float)) and not isinstance(steps, bool) else None
 
 
