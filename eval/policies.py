@@ -41,14 +41,15 @@ import baselines
 from ahc_env.agent_card import (ALGOS, Agent, check_obs_stats, check_spaces, file_sha256, load_agent, read_card,
                                 shipped_agents)
 from ahc_env.envs.config import AHCConfig
-from ahc_env.envs.core import observation_bounds
+from ahc_env.envs.core import N_MEASUREMENTS, observation_bounds
 from ahc_env.policy import check_knowledge
 from ahc_env.sb3_zip import read_sb3_data
 from baselines.base import Controller
 
 #: Env arguments that belong to a policy's interface (what it observes and how it acts); the
 #: scenario sets everything else (sea, winch, noise, disturbance, setpoint).
-INTERFACE_KWARGS = ("control_dt", "preview_steps", "preview_dt", "preview", "command_scale", "command_penalty")
+INTERFACE_KWARGS = ("control_dt", "preview_steps", "preview_dt", "preview", "command_scale", "command_penalty",
+                    "obs_history")
 #: Width of every batched ``predict`` call: observations are padded to it, so an agent's action
 #: on one scenario never depends on which other scenarios share its batch.
 PREDICT_BATCH = 16
@@ -356,6 +357,9 @@ def _obs_hint(theirs: Any, ours: Any, policy: PolicyEntry) -> str:
     if a == b:
         return ""
     steps = int(policy.env_kwargs.get("preview_steps", 0))
-    return (f" (the env has 9 measurements + {b - 9} preview samples with preview_steps={steps}; "
-            f"the policy expects {a} values, i.e. preview_steps={a - 9} if it is an AHC-v0 agent: "
-            "give it a card with the env_kwargs it was trained with)")
+    frames = int(policy.env_kwargs.get("obs_history", 1))
+    m = N_MEASUREMENTS
+    old = " (an agent from before the payload_error input had 9 per frame: retrain it)" if a % m and a % 9 == 0 else ""
+    return (f" (the env has {frames} frame(s) of {m} measurements + {b - frames * m} preview samples with "
+            f"obs_history={frames}, preview_steps={steps}; the policy expects {a} values{old}: give it a card "
+            "with the env_kwargs it was trained with)")

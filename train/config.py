@@ -33,6 +33,20 @@ ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "env_w
 #: Zoo keys that are valid for rl_zoo3 but that ahc-train does not implement.
 UNSUPPORTED_ZOO_KEYS = ("frame_stack", "callback", "vec_env_wrapper", "monitor_kwargs", "replay_buffer_class",
                         "replay_buffer_kwargs", "normalize_kwargs")
+#: Top-level section of a hyperparameter file that only ahc-train reads (rl_zoo3 reads the env
+#: id's entry alone, so the file stays the zoo's): settings with no zoo equivalent.
+AHC_TRAIN_SECTION = "ahc-train"
+#: Keys of that section and their allowed values (None: off).
+AHC_TRAIN_KEYS = {
+    # "physical": the policy divides each input by its physical scale (ahc_env.envs.core.OBS_SCALES),
+    # a fixed normaliser held in the policy, instead of VecNormalize's running statistics.
+    "obs_scaling": (None, "physical"),
+    # "ff-pd": the actor's linear head starts as the ff-pd law (train/warm_start.py).
+    "warm_start": (None, "ff-pd"),
+    # env steps during which only the critic learns (the actor frozen): a warm-started actor
+    # is not moved by the advantages of an untrained value function. An int >= 0.
+    "critic_warmup": int,
+}
 #: Arguments of the algorithm that ahc-train sets itself.
 RESERVED = ("env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_model")
 
@@ -51,6 +65,8 @@ class TrainConfig:
     env_wrapper: str | None = None
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
     raw: dict[str, Any] = field(default_factory=dict)
+    #: The file's :data:`AHC_TRAIN_SECTION` (every key of :data:`AHC_TRAIN_KEYS`, None when off).
+    ahc: dict[str, Any] = field(default_factory=lambda: dict.fromkeys(AHC_TRAIN_KEYS))
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
@@ -167,8 +183,28 @@ def _schedule(value: Any, key: str, source: str):
     return value
 
 
-def parse_entry(algo: str, entry: dict[str, Any], source: str) -> TrainConfig:
-    """Validate and parse one env's hyperparameters for ``algo``."""
+def parse_ahc_section(section: Any, source: str) -> dict[str, Any]:
+    """The :data:`AHC_TRAIN_SECTION` of a file, every key present (ValueError names a bad one)."""
+    if section is None:
+        section = {}
+    if not isinstance(section, dict):
+        raise ValueError(f"{source}: {AHC_TRAIN_SECTION} must be a mapping, got {section!r}")
+    out = dict.fromkeys(AHC_TRAIN_KEYS)
+    for key, value in section.items():
+        if key not in AHC_TRAIN_KEYS:
+            raise ValueError(f"{source}: {AHC_TRAIN_SECTION} got unknown key {key!r}; allowed: {list(AHC_TRAIN_KEYS)}")
+        if AHC_TRAIN_KEYS[key] is int:
+            value = whole_number(f"{source}: {AHC_TRAIN_SECTION}.{key}", value, 0)
+        elif value not in AHC_TRAIN_KEYS[key]:
+            raise ValueError(f"{source}: {AHC_TRAIN_SECTION}.{key} must be one of {list(AHC_TRAIN_KEYS[key])}, "
+                             f"got {value!r}")
+        out[key] = value
+    return out
+
+
+def parse_entry(algo: str, entry: dict[str, Any], source: str, ahc: dict[str, Any] | None = None) -> TrainConfig:
+    """Validate and parse one env's hyperparameters for ``algo`` (``ahc``: the file's
+    :data:`AHC_TRAIN_SECTION`)."""
     cls = algo_class(algo)  # ValueError for an unknown algorithm
     if not isinstance(entry, dict):
         raise ValueError(f"{source}: the {ENV_ID} entry must be a mapping, got {type(entry).__name__}")
@@ -183,7 +219,7 @@ def parse_entry(algo: str, entry: dict[str, Any], source: str) -> TrainConfig:
     reserved = sorted(k for k in entry if k in RESERVED)
     if reserved:
         raise ValueError(f"{source}: key(s) {reserved} are set by ahc-train's command line, not the config")
-    cfg = TrainConfig(algo=algo, source=source, raw=dict(entry))
+    cfg = TrainConfig(algo=algo, source=source, raw=dict(entry), ahc=parse_ahc_section(ahc, source))
     cfg.n_envs = whole_number(f"{source}: n_envs", entry.get("n_envs", 1), 1)
     steps = entry.get("n_timesteps", cfg.n_timesteps)
     if isinstance(steps, str):  # YAML 1.1 reads 1e6 (without !!float) as text
@@ -267,7 +303,7 @@ def load_hyperparams(algo: str, path: str | Path | None = None, env_id: str = EN
     data = read_yaml(path)
     if env_id not in data:
         raise ValueError(f"config file {path} has no entry for {env_id!r} (keys: {sorted(data)})")
-    return parse_entry(algo, data[env_id], f"{path} [{env_id}]")
+    return parse_entry(algo, data[env_id], f"{path} [{env_id}]", data.get(AHC_TRAIN_SECTION))
 
 
 #: Algorithm arguments that must be whole numbers, with their least value.

@@ -40,6 +40,7 @@ from ahc_env.agent_card import (ALGOS, IN_POLICY, NormalizedModel, ObsNormalizer
                                 verified_shipped, write_card as write_card_file)
 from ahc_env.envs.ahc_env import episode_seed
 from ahc_env.envs.config import AHCConfig
+from ahc_env.envs.core import observation_scales
 from ahc_env.envs.episode import draw_episode
 from ahc_env.envs.sb3 import make_sb3_vec_env
 from ahc_env.metrics import WARMUP_S, score_window
@@ -48,16 +49,26 @@ from eval.metrics import run_metrics
 from eval.policies import as_policy
 from eval.runners import drive
 from train.checkpoint import apply_resume_hyperparams, checkpoint_timesteps, load_checkpoint
-from train.config import ENV_ID, TrainConfig, load_hyperparams, parse_entry
+from train.config import AHC_TRAIN_SECTION, ENV_ID, TrainConfig, load_hyperparams, parse_entry
 from train.policies import baked_normalization, normalizing_extractors, set_policy_normalization
+from train.warm_start import apply_warm_start
 from train.wrappers import VEC_EQUIVALENTS
 
 #: Env arguments that define the agent's interface to the plant: the leaderboard must build
 #: the agent's env with them (every other argument is the scenario's).
-INTERFACE_KEYS = ("control_dt", "command_scale", "preview_steps", "preview_dt")
+INTERFACE_KEYS = ("control_dt", "command_scale", "preview_steps", "preview_dt", "preview", "obs_history")
+#: Clip of the physical scaling, in scales: a 1 m payload error (10 scales of 0.1 m) reaches it.
+PHYSICAL_CLIP = 10.0
 #: Validation seas: name -> AHC-v0 condition.
+#: The paper's three seas and one of each hard condition the suite holds (a payload offset, high
+#: encoder noise, the realistic MRU, a swash-saturating beam sea): on validation seeds, never
+#: the evaluation seeds, so selecting the best model does not tune on the leaderboard.
 VALIDATION_SEAS = {"slight": {"sea_state": "slight"}, "moderate": {"sea_state": "moderate"},
-                   "rough": {"sea_state": "rough"}}
+                   "rough": {"sea_state": "rough"},
+                   "offset": {"sea_state": "moderate", "setpoint_step": (80.0, 130.0, 1.0)},
+                   "noise-high": {"sea_state": "moderate", "noise": "high"},
+                   "mru": {"sea_state": "moderate", "mru": "realistic"},
+                   "beam": {"sea_state": {"Hs": 5.5, "Tp": 11.0}, "heading_deg": 95.0}}
 #: Validation seeds are ``VALIDATION_SEED + i`` through the env's own reset seeding.
 VALIDATION_SEED = 1_000_000
 
@@ -65,12 +76,29 @@ VALIDATION_SEED = 1_000_000
 def interface_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
     """The agent's interface arguments (defaults filled in) out of its training env arguments."""
     c = AHCConfig.from_kwargs(**{k: v for k, v in env_kwargs.items() if k in INTERFACE_KEYS})
-    return {"control_dt": c.control_dt, "command_scale": c.command_scale,
-            "preview_steps": c.preview_steps, "preview_dt": c.preview_dt}
+    out = {"control_dt": c.control_dt, "command_scale": c.command_scale,
+           "preview_steps": c.preview_steps, "preview_dt": c.preview_dt}
+    # Written only when they differ from the default, so older cards read the same.
+    if c.preview != "true":
+        out["preview"] = c.preview
+    if c.obs_history != 1:
+        out["obs_history"] = c.obs_history
+    return out
+
+
+def interface_knowledge(interface: dict[str, Any]) -> str:
+    """``preview`` for an agent that sees the true future, else ``causal`` (a forecast in the
+    preview slots, ``preview="predicted"``, is computed from measurements so far)."""
+    previews = int(interface.get("preview_steps", 0)) > 0 and interface.get("preview", "true") == "true"
+    return "preview" if previews else "causal"
 
 
 def make_train_env(cfg: TrainConfig, n_envs: int, seed: int):
-    """The SB3 VecEnv ``cfg`` describes: native batched AHC-v0, reward wrapper, VecNormalize."""
+    """The SB3 VecEnv ``cfg`` describes: native batched AHC-v0, reward wrapper, VecNormalize
+    (none with the physical scaling, which the policy applies itself)."""
+    if cfg.normalize and cfg.ahc["obs_scaling"] == "physical":
+        raise ValueError(f"{cfg.source}: normalize and {AHC_TRAIN_SECTION}.obs_scaling: physical would both "
+                         "normalise the observation; set normalize: false")
     env = make_sb3_vec_env(n_envs, seed=seed, **cfg.env_kwargs)
     if cfg.env_wrapper:
         env = VEC_EQUIVALENTS[cfg.env_wrapper](env)
@@ -114,7 +142,7 @@ def validate(model: Any, stats: dict[str, Any] | None, interface: dict[str, Any]
     (:func:`eval.metrics.run_metrics` over :func:`~ahc_env.metrics.score_window`); the mean over
     the seeds.
     """
-    knowledge = "preview" if int(interface.get("preview_steps", 0)) > 0 else "causal"
+    knowledge = interface_knowledge(interface)
     policy = as_policy(NormalizedModel(model, ObsNormalizer.from_stats(stats), "validation", interface, knowledge))
     window = score_window(scored_s)
     out = {}
@@ -139,8 +167,8 @@ def write_card(zip_path: Path, algo: str, name: str, stats: dict[str, Any] | Non
     interface = interface_kwargs(train_env_kwargs)
     card = {
         "name": name, "algo": algo, "env_id": ENV_ID, "env_kwargs": interface,
-        "knowledge": "preview" if interface["preview_steps"] > 0 else "causal",
-        "preview_s": interface["preview_steps"] * interface["preview_dt"],
+        "knowledge": interface_knowledge(interface),
+        "preview_s": interface["preview_steps"] * interface["preview_dt"] if interface_knowledge(interface) == "preview" else 0.0,
         "obs_normalization": None if in_policy else stats,
         **({"normalization": IN_POLICY} if in_policy else {}),
         "training": {**training, "env_kwargs": train_env_kwargs, "sha256": file_sha256(zip_path),
@@ -148,6 +176,13 @@ def write_card(zip_path: Path, algo: str, name: str, stats: dict[str, Any] | Non
     }
     write_card_file(zip_path, card)
     return card
+
+
+def physical_normalizer(env_kwargs: dict[str, Any]) -> ObsNormalizer:
+    """The fixed normaliser of ``obs_scaling: physical``: each input over its physical scale
+    (:func:`ahc_env.envs.core.observation_scales`), clipped at :data:`PHYSICAL_CLIP`."""
+    scales = observation_scales(AHCConfig.from_kwargs(**env_kwargs))
+    return ObsNormalizer(np.zeros(scales.size), scales, PHYSICAL_CLIP)
 
 
 def save_agent(model, env, path: str | os.PathLike[str], algo: str, train_env_kwargs: dict[str, Any],
@@ -163,6 +198,7 @@ def save_agent(model, env, path: str | os.PathLike[str], algo: str, train_env_kw
     stats = obs_stats(env)
     with baked_normalization(model, ObsNormalizer.from_stats(stats)) as in_policy:
         model.save(path)
+    in_policy = in_policy or training.get("obs_scaling") == "physical"
     write_card(path, algo, path.stem, stats, train_env_kwargs, training, in_policy)
     return path
 
@@ -172,6 +208,44 @@ def card_obs_stats(card: dict[str, Any]) -> dict[str, Any] | None:
     if card.get("normalization") == IN_POLICY:
         return card.get("training", {}).get("obs_stats")
     return card.get("obs_normalization")
+
+
+def actor_parameters(model: Any) -> list[torch.nn.Parameter]:
+    """The parameters that shape the actor's action (PPO: its extractor, head and log std; SAC:
+    the actor network), not the critic's."""
+    policy = model.policy
+    if hasattr(policy, "actor"):
+        return list(policy.actor.parameters())
+    modules = [getattr(policy, "pi_features_extractor", None), getattr(policy, "action_net", None)]
+    params = [p for m in modules if m is not None for p in m.parameters()]
+    if getattr(policy, "log_std", None) is not None:
+        params.append(policy.log_std)
+    if getattr(policy, "share_features_extractor", False):
+        raise ValueError("critic_warmup needs share_features_extractor=False (a shared extractor is the critic's too)")
+    return params
+
+
+class CriticWarmup(BaseCallback):
+    """Freeze the actor until ``steps`` env steps have been taken (SB3 then skips its parameters:
+    they get no gradient), so only the critic learns at first."""
+
+    def __init__(self, steps: int) -> None:
+        super().__init__(0)
+        self.steps = int(steps)
+        self.frozen: list[torch.nn.Parameter] = []
+
+    def _on_training_start(self) -> None:
+        if self.num_timesteps < self.steps:
+            self.frozen = actor_parameters(self.model)
+            for p in self.frozen:
+                p.requires_grad_(False)
+
+    def _on_step(self) -> bool:
+        if self.frozen and self.num_timesteps >= self.steps:
+            for p in self.frozen:
+                p.requires_grad_(True)
+            self.frozen = []
+        return True
 
 
 class ValidationCallback(BaseCallback):
@@ -263,7 +337,7 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
             raise ValueError("--tensorboard needs the tensorboard package (pip install tensorboard)")
     cfg = load_hyperparams(algo, config)
     if overrides:
-        cfg = parse_entry(algo, {**cfg.raw, **overrides}, cfg.source + " + overrides")
+        cfg = parse_entry(algo, {**cfg.raw, **overrides}, cfg.source + " + overrides", cfg.ahc)
     torch.set_num_threads(1)
     set_random_seed(seed)
     n_envs = int(n_envs or cfg.n_envs)
@@ -284,6 +358,7 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
         "config": portable_source(cfg.source), "package_version": ahc_env.__version__, "git_commit": git_commit(),
         "hyperparams": cfg.raw, "sb3": stable_baselines3.__version__, "torch": torch.__version__,
         "python": platform.python_version(), "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, 1 torch thread",
+        **{key: value for key, value in cfg.ahc.items() if value is not None},
     }
     if resume is not None:
         model = load_checkpoint(cls, resume, env)
@@ -310,6 +385,10 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
     else:
         model = cls(cfg.policy, env, seed=seed, device="cpu", verbose=0, tensorboard_log=tensorboard,
                     **cfg.algo_kwargs)
+        if cfg.ahc["obs_scaling"] == "physical":
+            set_policy_normalization(model.policy, physical_normalizer(cfg.env_kwargs))
+        if cfg.ahc["warm_start"]:
+            apply_warm_start(model, cfg.ahc["warm_start"], AHCConfig.from_kwargs(**cfg.env_kwargs))
         remaining, reset = total, True
     if tensorboard and resume is not None:
         model.tensorboard_log = tensorboard
@@ -318,7 +397,8 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
     t0 = time.perf_counter()
     callback = ValidationCallback(interface, cfg, out, name, eval_freq, eval_seeds, eval_scored_s, training, t0, verbose,
                                   on_validation)
-    model.learn(remaining, callback=callback, progress_bar=progress_bar, reset_num_timesteps=reset, tb_log_name=name)
+    callbacks = [CriticWarmup(cfg.ahc["critic_warmup"]), callback] if cfg.ahc["critic_warmup"] else callback
+    model.learn(remaining, callback=callbacks, progress_bar=progress_bar, reset_num_timesteps=reset, tb_log_name=name)
     wall = time.perf_counter() - t0 + training.pop("wall_s_before", 0.0)
     training.update({"timesteps": int(model.num_timesteps), "wall_s": round(wall, 1),
                      "steps_per_s": round((model.num_timesteps - (0 if reset else total - remaining)) /

@@ -39,7 +39,7 @@ from typing import Any
 
 import yaml
 
-from train.config import ENV_ID, HYPERPARAMS_DIR, load_hyperparams, parse_entry, read_yaml
+from train.config import AHC_TRAIN_SECTION, ENV_ID, HYPERPARAMS_DIR, load_hyperparams, parse_entry, read_yaml
 from eval.ray_support import ray_init, require_ray
 
 #: Keys of a search file.
@@ -107,6 +107,7 @@ def load_search(path: str | Path) -> dict[str, Any]:
         raise ValueError(f"{source}: asha takes {', '.join(ASHA_KEYS)}, got {asha!r}")
     out = {
         "algo": algo, "base": str(base_path), "base_entry": dict(base.raw), "ranges": ranges,
+        "ahc": {k: v for k, v in base.ahc.items() if v is not None},
         "timesteps": _positive_int(spec, "timesteps", base.n_timesteps, source),
         "samples": _positive_int(spec, "samples", 8, source),
         "eval_rounds": _positive_int(spec, "eval_rounds", 10, source),
@@ -147,7 +148,8 @@ def write_best(path: Path, search: dict[str, Any], best: dict[str, Any], score: 
     text = (f"# ahc-tune: best of {search['samples']} trials, validation mean {score:.3f} %\n"
             f"# base: {search['base']}; searched: {', '.join(search['ranges'])}\n"
             f"# ahc-train --algo {search['algo']} --config {path}\n"
-            + yaml.safe_dump({ENV_ID: entry}, sort_keys=False))
+            + yaml.safe_dump({ENV_ID: entry, **({AHC_TRAIN_SECTION: search["ahc"]} if search.get("ahc") else {})},
+                             sort_keys=False))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".yml.tmp")
     tmp.write_text(text)

@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ahc_env.envs.config import AHCConfig
-from ahc_env.envs.core import INFO_KEYS, OBS_NAMES, AHCCore
+from ahc_env.envs.core import INFO_KEYS, AHCCore, observation_names
 from ahc_env.envs.render import draw_frame
 
 
@@ -66,10 +66,17 @@ class AHCEnv(gym.Env):
     | 6 | net_heave_acceleration | m/s^2 | MRU |
     | 7 | payload_estimate | m | ``net_heave + rope_measured`` |
     | 8 | setpoint | m | commanded payload offset (0 unless ``setpoint_step``) |
-    | 9.. | preview | m | ``z_winch`` at ``t + j preview_dt``, ``j = 1..preview_steps`` (motion predictor; off by default) |
+    | 9 | payload_error | m | ``payload_estimate - setpoint``, the tracking error as an input of its own |
+    | 10.. | preview | m | ``z_winch`` at ``t + j preview_dt``, ``j = 1..preview_steps`` (motion predictor; off by default) |
+
+    With ``obs_history = k`` the observation holds the last ``k`` frames of indices 0-9, oldest
+    first (``10 k`` values; at reset the earlier frames repeat the first), then the preview.
+    :func:`~ahc_env.envs.core.observation_scales` gives each component's physical scale (a
+    fixed normaliser's divisor; ``OBS_SCALES``).
 
     Bounds: +-2 ``rope_travel_m`` for the rope, +-1 swash, +-10 pressure and speed, +-50 for the
-    heave signals and the setpoint (+-(2 ``rope_travel_m`` + 50) for the payload estimate).
+    heave signals and the setpoint (+-(2 ``rope_travel_m`` + 50) for the payload estimate,
+    +-(2 ``rope_travel_m`` + 100) for the error).
 
     ## Rewards
     ``r = -((payload - setpoint) / sigma)^2 - command_penalty * action^2`` at the end of each
@@ -107,7 +114,10 @@ class AHCEnv(gym.Env):
     - ``randomize``: per-reset uniform ranges, keys ``hs_m``, ``tp_s``, ``heading_deg``,
       ``payload_mass_kg``, e.g. ``{"hs_m": (1.5, 5.9), "tp_s": (6, 12)}``, and ``setpoint_m``:
       half the episodes then get one payload offset step of a height drawn from the range, on
-      at a random time in the first half and held for 1/8 to 1/2 of the episode.
+      at a random time in the first half and held for 1/8 to 1/2 of the episode. The keys
+      ``noise``, ``mru`` and ``spreading_s`` take a list of choices instead, one drawn per
+      episode with equal odds (e.g. ``{"noise": [None, "low", "high"], "mru": ["ideal",
+      "realistic"]}``): training over several sensing conditions with one env.
     - ``rope_travel_m``: drum travel before the fault termination (10 m).
     - ``setpoint_step``: ``(t_on_s, t_off_s, height_m)``, a payload offset commanded over
       ``[t_on, t_off)`` (the study's offset tracking, Fig. 13); ``None`` by default.
@@ -120,6 +130,9 @@ class AHCEnv(gym.Env):
       heave error in the moderate sea); or a mapping overriding fields of
       :class:`~ahc_env.sensors.MRUParams` (each documented with its source). A non-ideal unit
       makes the default ``sim_dt`` 0.01 s; its output rate may not exceed ``1 / sim_dt``.
+    - ``obs_history``: frames of measurements in the observation (1: the current one only);
+      memory for a feed-forward policy (filtering, rates), stacked inside the env so every
+      framework and the leaderboard see the same input.
     - ``spreading_s``: cos-2s directional spreading of a short-crested sea (e.g. 10 for wind
       sea, 75 for swell); ``None`` (default) is the paper's long-crested sea.
     - ``render_mode``: ``None`` or ``"rgb_array"``.
@@ -153,7 +166,7 @@ class AHCEnv(gym.Env):
     @property
     def observation_names(self) -> tuple[str, ...]:
         """Name of each observation component, in order."""
-        return OBS_NAMES + tuple(f"preview_{j + 1}" for j in range(self.config.preview_steps))
+        return observation_names(self.config)
 
     @property
     def episode(self):

@@ -19,8 +19,11 @@ from ahc_env.sensors.mru import MRU_PRESETS, MRUParams, mru_params_from
 from ahc_env.vessel.motion import CraneGeometry
 from ahc_env.vessel.rao import RaoTable, read_rao_csv
 
-#: Keys a domain-randomisation mapping may hold, each a ``(low, high)`` range drawn uniformly.
+#: Keys a domain-randomisation mapping may hold as a ``(low, high)`` range drawn uniformly.
 RANDOMIZE_KEYS = ("hs_m", "tp_s", "heading_deg", "payload_mass_kg", "setpoint_m")
+#: Keys it may hold as a list of choices, one drawn per episode with equal odds: the encoder
+#: noise (as ``noise``), the motion sensor (as ``mru``) and the spreading (as ``spreading_s``).
+RANDOMIZE_CHOICE_KEYS = ("noise", "mru", "spreading_s")
 #: Plant step when a disturbance or sensor noise is on (they are held over it), s.
 NOISY_SIM_DT = 0.01
 #: Step of the wave record the env draws its signals from (the study's 0.1 s).
@@ -71,6 +74,9 @@ class AHCConfig:
     mru: MRUParams = MRU_PRESETS["ideal"]
     spreading_s: float | None = None
     preview: str = "true"
+    obs_history: int = 1
+    #: Per-episode choices of ``randomize``'s list keys, parsed: name -> tuple of values.
+    choices: Mapping[str, tuple[Any, ...]] | None = None
 
     @classmethod
     @checked_keywords("AHC-v0")
@@ -98,6 +104,7 @@ class AHCConfig:
         mru: str | Mapping[str, float] | MRUParams | None = "ideal",
         spreading_s: float | None = None,
         preview: str = "true",
+        obs_history: int = 1,
     ) -> "AHCConfig":
         """Parse and validate the env's keyword arguments (ValueError names the argument)."""
         sea = sea_state_from(sea_state)
@@ -108,15 +115,21 @@ class AHCConfig:
         disturbance_band = _band("disturbance", disturbance, {"paper": PAPER_DISTURBANCE}, PAPER_DISTURBANCE)
         noise_band = _band("noise", noise, PAPER_NOISE, PAPER_NOISE["low"])
         sensor = mru_params_from(mru)
+        choices = None
+        if randomize is not None:
+            randomize, choices = _validate_randomize(randomize)
+        noises = [noise_band, *(choices or {}).get("noise", ())]
+        sensors = [sensor, *(choices or {}).get("mru", ())]
         if sim_dt is None:
-            sim_dt = default_sim_dt(control, disturbance_band is not None or noise_band is not None
-                                    or not sensor.is_ideal)
+            sim_dt = default_sim_dt(control, disturbance_band is not None or any(n is not None for n in noises)
+                                    or not all(m.is_ideal for m in sensors))
         sim = require_positive("sim_dt", sim_dt, "s")
-        if sensor.output_rate_hz is not None and sensor.output_rate_hz * sim > 1.0 + 1e-9:
-            raise ValueError(
-                f"mru output_rate_hz ({sensor.output_rate_hz}) must not exceed the plant's rate "
-                f"1/sim_dt = {1.0 / sim:.6g} Hz; lower it or pass a smaller sim_dt"
-            )
+        for unit in sensors:
+            if unit.output_rate_hz is not None and unit.output_rate_hz * sim > 1.0 + 1e-9:
+                raise ValueError(
+                    f"mru output_rate_hz ({unit.output_rate_hz}) must not exceed the plant's rate "
+                    f"1/sim_dt = {1.0 / sim:.6g} Hz; lower it or pass a smaller sim_dt"
+                )
         ratio = control / sim
         if sim > control or abs(ratio - round(ratio)) > 1e-9 * ratio:
             raise ValueError(f"control_dt ({control}) must be a whole multiple of sim_dt ({sim})")
@@ -142,8 +155,7 @@ class AHCConfig:
         if preview == "predicted" and preview_steps == 0:
             raise ValueError('preview="predicted" needs preview_steps >= 1 (the forecast fills the preview slots)')
         lead_s = require_positive("preview_dt", preview_dt, "s")
-        if randomize is not None:
-            randomize = _validate_randomize(randomize)
+        history = require_int("obs_history", obs_history, 1)
         if setpoint_step is not None:
             try:
                 t_on, t_off, height = (require_finite("setpoint_step", v) for v in setpoint_step)
@@ -167,6 +179,7 @@ class AHCConfig:
             command_penalty=require_in_range("command_penalty", command_penalty, 0.0, 1e3),
             record_s=record, setpoint_step=setpoint_step,
             mru=sensor, spreading_s=require_spreading(spreading_s), preview=preview,
+            obs_history=int(history), choices=choices,
         )
 
     @property
@@ -208,13 +221,20 @@ def default_sim_dt(control_dt: float, stochastic_inputs: bool) -> float:
     return control_dt / math.ceil(control_dt / NOISY_SIM_DT - 1e-9)
 
 
-def _validate_randomize(randomize: Mapping[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
+def _validate_randomize(randomize: Mapping[str, Any]
+                        ) -> tuple[dict[str, tuple[float, float]], dict[str, tuple[Any, ...]] | None]:
+    """The ranges and the parsed choices of a ``randomize`` mapping (ValueError names the key)."""
     if not isinstance(randomize, Mapping):
-        raise ValueError(f"randomize must be a mapping from {list(RANDOMIZE_KEYS)} to (low, high)")
+        raise ValueError(f"randomize must be a mapping from {list(RANDOMIZE_KEYS)} to (low, high) "
+                         f"or from {list(RANDOMIZE_CHOICE_KEYS)} to a list of choices")
     out = {}
+    choices: dict[str, tuple[Any, ...]] = {}
     for key, bounds in randomize.items():
+        if key in RANDOMIZE_CHOICE_KEYS:
+            choices[key] = _parse_choices(key, bounds)
+            continue
         if key not in RANDOMIZE_KEYS:
-            raise ValueError(f"randomize got unknown key {key!r}; allowed: {list(RANDOMIZE_KEYS)}")
+            raise ValueError(f"randomize got unknown key {key!r}; allowed: {list(RANDOMIZE_KEYS + RANDOMIZE_CHOICE_KEYS)}")
         try:
             low, high = (require_finite(f"randomize[{key!r}]", b) for b in bounds)
         except (TypeError, ValueError) as exc:
@@ -226,7 +246,18 @@ def _validate_randomize(randomize: Mapping[str, tuple[float, float]]) -> dict[st
         if key not in ("heading_deg", "setpoint_m") and low <= 0:
             raise ValueError(f"randomize[{key!r}] must be > 0, got {bounds!r}")
         out[key] = (low, high)
-    return out
+    return out, (choices or None)
+
+
+def _parse_choices(key: str, values: Any) -> tuple[Any, ...]:
+    """``randomize[key]``'s list of choices, each parsed as the env argument ``key`` parses it."""
+    if isinstance(values, (str, bytes, Mapping)) or not hasattr(values, "__iter__") or not list(values):
+        raise ValueError(f"randomize[{key!r}] must be a non-empty list of choices, got {values!r}")
+    if key == "noise":
+        return tuple(_band("randomize['noise']", v, PAPER_NOISE, PAPER_NOISE["low"]) for v in values)
+    if key == "mru":
+        return tuple(mru_params_from(v) for v in values)
+    return tuple(require_spreading(v) for v in values)
 
 
 def _require_mapping(name: str, value: Any, cls: type) -> None:

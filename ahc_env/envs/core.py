@@ -15,11 +15,26 @@ from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.episode import Episode, draw_episode, plant_discretization
 from ahc_env.plant import step_row_nb
 
-#: Names of the observation components before the preview, in order.
+#: Names of the measurement components (one frame; the preview follows the frames), in order.
 OBS_NAMES = (
     "rope_measured", "swash_angle", "pressure", "rope_speed",
     "net_heave", "net_heave_velocity", "net_heave_acceleration", "payload_estimate", "setpoint",
+    "payload_error",
 )
+#: Measurements per frame.
+N_MEASUREMENTS = len(OBS_NAMES)
+#: Physical scale of each measurement (its unit as the observation gives it): the size of a
+#: typical excursion, which a fixed normaliser divides by. Unlike statistics gathered in
+#: training, a scale cannot collapse on an input that never moved (a setpoint held at 0 would
+#: otherwise turn a 1 m offset into a full-scale input). The payload error is scaled to 0.1 m:
+#: compensated payloads move by centimetres, and that is the input that must be resolved.
+OBS_SCALES = {
+    "rope_measured": 1.0, "swash_angle": 1.0, "pressure": 1.0, "rope_speed": 1.0,
+    "net_heave": 1.0, "net_heave_velocity": 1.0, "net_heave_acceleration": 1.0,
+    "payload_estimate": 1.0, "setpoint": 1.0, "payload_error": 0.1,
+}
+#: Physical scale of a preview sample, m.
+PREVIEW_SCALE_M = 1.0
 #: Pressure unit of the observation: the relief setting of the authors' model, Pa.
 PRESSURE_SCALE_PA = 4e7
 #: Bound of every observation component that is not bounded by physics (m, m/s, m/s^2 or scaled).
@@ -33,9 +48,24 @@ INFO_KEYS = ("t", "z_winch", "rope", "payload", "u", "x_p", "reference")
 def observation_bounds(config: AHCConfig) -> np.ndarray:
     """Upper bounds of the observation (the lower bounds are their negatives)."""
     rope = 2.0 * config.rope_travel_m
-    fixed = [rope, config.winch.swash_limit, 10.0, 10.0, SIGNAL_BOUND, SIGNAL_BOUND, SIGNAL_BOUND,
-             rope + SIGNAL_BOUND, SIGNAL_BOUND]
-    return np.array(fixed + [SIGNAL_BOUND] * config.preview_steps, dtype=np.float32)
+    frame = [rope, config.winch.swash_limit, 10.0, 10.0, SIGNAL_BOUND, SIGNAL_BOUND, SIGNAL_BOUND,
+             rope + SIGNAL_BOUND, SIGNAL_BOUND, rope + 2 * SIGNAL_BOUND]
+    return np.array(frame * config.obs_history + [SIGNAL_BOUND] * config.preview_steps, dtype=np.float32)
+
+
+def observation_scales(config: AHCConfig) -> np.ndarray:
+    """:data:`OBS_SCALES` laid out as the observation is (every frame, then the preview)."""
+    frame = [OBS_SCALES[name] for name in OBS_NAMES]
+    return np.array(frame * config.obs_history + [PREVIEW_SCALE_M] * config.preview_steps)
+
+
+def observation_names(config: AHCConfig) -> tuple[str, ...]:
+    """Name of each observation component: the frames oldest first (``NAME@t-j`` for the frame
+    ``j`` control periods back, plain names for the newest), then ``preview_1..``."""
+    frames = []
+    for j in range(config.obs_history - 1, -1, -1):
+        frames += [name if j == 0 else f"{name}@t-{j}" for name in OBS_NAMES]
+    return tuple(frames) + tuple(f"preview_{j + 1}" for j in range(config.preview_steps))
 
 
 class AHCCore:
@@ -61,7 +91,8 @@ class AHCCore:
         self.signals = np.zeros((c.n_steps + 1, n, _PREVIEW + c.preview_steps))
         self.disturbance = np.zeros((c.n_steps, n, c.n_sub))
         self.per_env = np.ones((n, 2))
-        self.settings = np.array([c.command_scale, c.rope_travel_m, c.command_penalty, c.n_steps, c.control_dt])
+        self.settings = np.array([c.command_scale, c.rope_travel_m, c.command_penalty, c.n_steps, c.control_dt,
+                                  c.obs_history])
         self.coef = np.repeat(plant_discretization(c.winch, c.sim_dt).coef[None], n, axis=0)
         self.episodes: list[Episode | None] = [None] * n
         self.obs = np.zeros((n, self.bounds.size), dtype=np.float32)
@@ -101,6 +132,9 @@ class AHCCore:
         self.coef[i] = plant_discretization(ep.winch, self.config.sim_dt).coef
         _observe(i, self.x, self.k, self.u, self.signals, self.per_env, self.bounds, self.settings,
                  self.obs, self.out)
+        # The frames before the start repeat the first (the winch was at rest, the sea as now).
+        m, frames = N_MEASUREMENTS, self.config.obs_history
+        self.obs[i, : (frames - 1) * m] = np.tile(self.obs[i, (frames - 1) * m: frames * m], frames - 1)
 
     def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> None:
         """Advance the ``active`` envs (all by default) by one control period.
@@ -130,11 +164,17 @@ def _observe(i, x, k, u, signals, per_env, bounds, settings, obs, out):
     setpoint = signals[kk, i, _SETPOINT]
     rope = x[i, 3] + signals[kk, i, _NOISE]
     values = (rope, x[i, 0], x[i, 1] / PRESSURE_SCALE_PA, x[i, 2] / per_env[i, 1],
-              z, signals[kk, i, 1], signals[kk, i, 2], z + rope, setpoint)
-    for j in range(9):
-        obs[i, j] = min(max(values[j], -bounds[j]), bounds[j])
+              z, signals[kk, i, 1], signals[kk, i, 2], z + rope, setpoint, z + rope - setpoint)
+    m = 10  # N_MEASUREMENTS (a literal: numba needs the tuple's length fixed)
+    newest = (int(settings[5]) - 1) * m
+    for j in range(newest):  # the older frames move back by one
+        obs[i, j] = obs[i, j + m]
+    for j in range(m):
+        obs[i, newest + j] = min(max(values[j], -bounds[newest + j]), bounds[newest + j])
+    first_preview = newest + m
     for j in range(_PREVIEW, signals.shape[2]):
-        obs[i, 4 + j] = min(max(signals[kk, i, j], -bounds[4 + j]), bounds[4 + j])
+        c = first_preview + j - _PREVIEW
+        obs[i, c] = min(max(signals[kk, i, j], -bounds[c]), bounds[c])
     # info: t, z_winch, rope, payload, u, x_p, reference
     out[i, 3] = kk * settings[4]
     out[i, 4] = z

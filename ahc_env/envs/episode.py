@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -83,18 +84,19 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence) -> Episode:
     # The MRU's noise is the fifth child: spawn(5) hands out the same first four as spawn(4),
     # so the sea, disturbance and noise do not change when the sensor model is turned on.
     conditions_ss, waves_ss, disturbance_ss, noise_ss, mru_ss = seed.spawn(5)
-    sea, heading, winch, setpoint_step = _conditions(config, np.random.default_rng(conditions_ss))
+    sea, heading, winch, setpoint_step, sensing = _conditions(config, np.random.default_rng(conditions_ss))
+    noise_band, sensor, spreading_s = sensing
 
     entropy = waves_ss.entropy
     z = _net_heave(sea, heading, config.record_s, config.crane, rao,
                    tuple(entropy) if isinstance(entropy, (list, tuple, np.ndarray)) else entropy, waves_ss.spawn_key,
-                   config.spreading_s)
+                   spreading_s)
     t = np.arange(config.n_steps + 1) * config.control_dt
-    if config.mru.is_ideal:
+    if sensor.is_ideal:
         mru_output = None
         mru = np.stack([z.evaluate(t, order) for order in range(3)], axis=1)
     else:
-        mru_output = mru_measure(z, config.mru, config.episode_s, np.random.default_rng(mru_ss))
+        mru_output = mru_measure(z, sensor, config.episode_s, np.random.default_rng(mru_ss))
         mru = mru_output.at(t)
     lead = np.arange(1, config.preview_steps + 1) * config.preview_dt
     if not config.preview_steps:
@@ -110,19 +112,19 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence) -> Episode:
     else:
         d = config.disturbance.sample(n_plant * config.sim_dt, config.sim_dt, np.random.default_rng(disturbance_ss))
         disturbance = d[:n_plant].reshape(config.n_steps, config.n_sub)
-    if config.noise is None:
+    if noise_band is None:
         noise = np.zeros(n_plant + 1)
     else:
-        noise = config.noise.sample(n_plant * config.sim_dt, config.sim_dt, np.random.default_rng(noise_ss))
+        noise = noise_band.sample(n_plant * config.sim_dt, config.sim_dt, np.random.default_rng(noise_ss))
     setpoint = np.zeros(n_plant + 1)
     if setpoint_step is not None:
         t_on, t_off, height = setpoint_step
         t_plant = np.arange(n_plant + 1) * config.sim_dt
         setpoint[(t_plant >= t_on - 1e-9) & (t_plant < t_off - 1e-9)] = height
-    if config.spreading_s is None:
+    if spreading_s is None:
         scale = expected_net_heave_rms(rao, sea, heading, config.crane, n_points=4001)
     else:
-        scale = _short_crested_scale(rao, sea, heading, config.spreading_s, config.crane)
+        scale = _short_crested_scale(rao, sea, heading, spreading_s, config.crane)
     return Episode(sea, heading, winch, z, mru, preview, disturbance, noise, setpoint, max(scale, 1e-6),
                    mru_output)
 
@@ -161,7 +163,7 @@ def _short_crested_scale(rao: RaoTable, sea: SeaState, heading: float, spreading
 
 
 def _conditions(config: AHCConfig, rng: np.random.Generator
-                ) -> tuple[SeaState, float, WinchParams, tuple[float, float, float] | None]:
+                ) -> tuple[SeaState, float, WinchParams, tuple[float, float, float] | None, tuple[Any, Any, Any]]:
     sea, heading, winch = config.sea_state, config.heading_deg, config.winch
     spec = config.randomize or {}
     # Draw every key in a fixed order whether or not it is randomised, so adding one range
@@ -188,4 +190,10 @@ def _conditions(config: AHCConfig, rng: np.random.Generator
         # eighth to a half of the episode.
         t_on = step_draws[1] * 0.5 * config.episode_s
         step = (t_on, t_on + (0.125 + 0.375 * step_draws[2]) * config.episode_s, pick("setpoint_m", 0.0))
-    return sea, heading, winch, step
+    # The sensing choices draw after everything above, so they shift none of its draws.
+    sensing = []
+    for key, fixed in (("noise", config.noise), ("mru", config.mru), ("spreading_s", config.spreading_s)):
+        options = (config.choices or {}).get(key)
+        draw = rng.uniform()
+        sensing.append(fixed if options is None else options[min(int(draw * len(options)), len(options) - 1)])
+    return sea, heading, winch, step, tuple(sensing)

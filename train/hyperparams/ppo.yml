@@ -1,24 +1,38 @@
 # rl-baselines3-zoo format: python -m rl_zoo3.train --algo ppo --env AHC-v0 --gym-packages ahc_env -conf train/hyperparams/ppo.yml
+# (the zoo reads the AHC-v0 entry only: it trains the same setup from a random start, without the
+# ahc-train section's fixed scaling and warm start).
+# ahc-train --algo ppo --seeds 0,1,2 --out runs/ppo: the shipped agents (README "Retrain").
 AHC-v0:
   n_envs: 16
-  n_timesteps: !!float 1e6
+  n_timesteps: !!float 1.5e6
   policy: 'MlpPolicy'
-  normalize: "dict(norm_obs=True, norm_reward=False)"
+  normalize: false
   env_wrapper: train.wrappers.AbsErrorReward
   env_kwargs:
     control_dt: 0.05
     episode_s: 100.0
     command_penalty: 0.0
-    randomize: {hs_m: [1.5, 5.9], tp_s: [6.0, 12.0], heading_deg: [90.0, 180.0], payload_mass_kg: [500.0, 2000.0]}
+    obs_history: 4
+    # Every condition of the suite, drawn per episode: seas past the paper's three, headings all
+    # round, payloads, setpoint steps in half the episodes, encoder noise, the realistic MRU and
+    # short-crested seas. A choice listed twice is drawn twice as often: the sensing mix leans
+    # on the paper's ideal sensor as the suite does (4 of its 21 scenarios have the realistic MRU).
+    randomize: {hs_m: [1.0, 6.5], tp_s: [5.5, 17.0], heading_deg: [0.0, 360.0], payload_mass_kg: [500.0, 2000.0],
+                setpoint_m: [-1.5, 1.5], noise: [null, null, low, high], mru: [ideal, ideal, ideal, realistic],
+                spreading_s: [null, null, null, 10.0]}
   n_steps: 256
-  batch_size: 512
-  n_epochs: 10
+  batch_size: 1024
+  n_epochs: 5
   gamma: 0.98
   gae_lambda: 0.95
-  learning_rate: !!float 3e-4
-  clip_range: 0.2
+  learning_rate: !!float 2e-5
+  clip_range: 0.1
   ent_coef: 0.0
   max_grad_norm: 0.5
   vf_coef: 0.5
   # [obs, MLP(obs)] features, linear actor head (train/policies.py); the value net is a plain MLP
-  policy_kwargs: "dict(log_std_init=-2.0, ortho_init=True, share_features_extractor=False, features_extractor_class=__import__('train.policies', fromlist=['SkipMlpExtractor']).SkipMlpExtractor, features_extractor_kwargs=dict(hidden=(64, 64)), net_arch=dict(pi=[], vf=[64, 64]))"
+  policy_kwargs: "dict(log_std_init=-3.5, ortho_init=True, share_features_extractor=False, features_extractor_class=__import__('train.policies', fromlist=['SkipMlpExtractor']).SkipMlpExtractor, features_extractor_kwargs=dict(hidden=(64, 64)), net_arch=dict(pi=[], vf=[64, 64]))"
+ahc-train:
+  obs_scaling: physical   # each input over its physical scale, fixed in the policy (ahc_env.envs.core.OBS_SCALES)
+  warm_start: ff-pd       # the actor's linear head starts as the ff-pd law (train/warm_start.py)
+  critic_warmup: 50000    # env steps before the actor moves: its advantages come from a trained value net

@@ -1,0 +1,202 @@
+"""Issue 13's inputs: the payload error, frame history, physical scales, sensing randomisation,
+the ff-pd warm start, the critic warm-up and the shipped agents' bounded response."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ahc_env.agent_card import load_agent, shipped_agents
+from ahc_env.envs import AHCEnv
+from ahc_env.envs.config import AHCConfig
+from ahc_env.envs.core import N_MEASUREMENTS, OBS_NAMES, observation_names, observation_scales
+from ahc_env.envs.episode import draw_episode
+from ahc_env.plant import WinchParams
+from baselines.ff_pd import FFPDController
+from eval.harness import run
+from eval.scenarios import get_scenario
+from train.config import parse_ahc_section
+
+SHORT = {"episode_s": 20.0}
+ERROR = OBS_NAMES.index("payload_error")
+
+
+def test_payload_error_is_payload_estimate_minus_setpoint():
+    env = AHCEnv(setpoint_step=(1.0, 10.0, 0.7), **SHORT)
+    env.reset(seed=3)
+    for _ in range(60):
+        obs, *_ = env.step(np.array([0.1]))
+        p, s = obs[OBS_NAMES.index("payload_estimate")], obs[OBS_NAMES.index("setpoint")]
+        assert obs[ERROR] == pytest.approx(float(p) - float(s), abs=1e-6)
+    assert s == pytest.approx(0.7)
+
+
+def test_obs_history_stacks_frames_oldest_first():
+    one, three = AHCEnv(**SHORT), AHCEnv(obs_history=3, **SHORT)
+    o1, _ = one.reset(seed=5)
+    o3, _ = three.reset(seed=5)
+    m = N_MEASUREMENTS
+    assert o3.shape == (3 * m,) and three.observation_space.shape == (3 * m,)
+    for j in range(3):  # before the start the frames repeat the first
+        np.testing.assert_array_equal(o3[j * m:(j + 1) * m], o1)
+    frames = [o1]
+    for k in range(5):
+        a = np.array([0.2 * np.sin(k)])
+        o1, *_ = one.step(a)
+        o3, *_ = three.step(a)
+        frames.append(o1)
+        np.testing.assert_array_equal(o3.reshape(3, m), np.array(frames[-3:] if len(frames) >= 3 else
+                                                                 [frames[0]] * (3 - len(frames)) + frames))
+    names = three.observation_names
+    assert names[:m] == tuple(f"{n}@t-2" for n in OBS_NAMES) and names[-m:] == OBS_NAMES
+
+
+def test_scales_and_bounds_follow_the_layout():
+    c = AHCConfig.from_kwargs(obs_history=2, preview_steps=3)
+    assert observation_scales(c).shape == (23,) == (len(observation_names(c)),)
+    assert observation_scales(c)[ERROR] == 0.1 and observation_scales(c)[N_MEASUREMENTS + ERROR] == 0.1
+    with pytest.raises(ValueError, match="obs_history"):
+        AHCConfig.from_kwargs(obs_history=0)
+
+
+def test_randomised_sensing_draws_each_choice_and_keeps_the_other_draws():
+    choices = {"noise": [None, "low", "high"], "mru": ["ideal", "realistic"], "spreading_s": [None, 10.0]}
+    c = AHCConfig.from_kwargs(randomize={"hs_m": (1.0, 6.0), **choices}, **SHORT)
+    plain = AHCConfig.from_kwargs(randomize={"hs_m": (1.0, 6.0)}, sim_dt=c.sim_dt, **SHORT)
+    assert c.sim_dt == 0.01  # a noisy or non-ideal option among the choices steps the plant finely
+    seen = {"noise": set(), "mru": set(), "spread": set()}
+    for s in range(40):
+        ep = draw_episode(c, np.random.SeedSequence(s))
+        ref = draw_episode(plain, np.random.SeedSequence(s))
+        assert ep.sea == ref.sea  # the choices draw after the ranges: same sea state per seed
+        seen["noise"].add(round(float(np.std(ep.noise)), 6) > 0)
+        seen["mru"].add(ep.mru_output is not None)
+        seen["spread"].add(ep.heave_scale_m != ref.heave_scale_m)
+        again = draw_episode(c, np.random.SeedSequence(s))
+        np.testing.assert_array_equal(ep.mru, again.mru)
+    assert all(v == {True, False} for v in seen.values()), seen
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"noise": "high"}, r"randomize\['noise'\] must be a non-empty list"),
+    ({"mru": ["bogus"]}, "mru must be one of"),
+    ({"spreading_s": [-1.0]}, "spreading_s"),
+    ({"colour": [1]}, "unknown key 'colour'"),
+])
+def test_randomised_sensing_refuses_bad_choices(bad, match):
+    with pytest.raises(ValueError, match=match):
+        AHCConfig.from_kwargs(randomize=bad)
+
+
+def test_ahc_train_section_is_checked():
+    assert parse_ahc_section(None, "f") == {"obs_scaling": None, "warm_start": None, "critic_warmup": None}
+    assert parse_ahc_section({"critic_warmup": 10}, "f")["critic_warmup"] == 10
+    for bad, match in (({"warm_start": "lqg"}, "warm_start must be one of"), ({"x": 1}, "unknown key 'x'"),
+                       ({"critic_warmup": -1}, "critic_warmup must be a whole number"),
+                       ({"obs_scaling": "stats"}, "obs_scaling must be one of")):
+        with pytest.raises(ValueError, match=match):
+            parse_ahc_section(bad, "f")
+
+
+def _warm_started_ppo(env_kwargs):
+    import torch
+    from stable_baselines3 import PPO
+
+    from train.config import load_hyperparams
+    from train.train import make_train_env, physical_normalizer
+    from train.policies import set_policy_normalization
+    from train.warm_start import apply_warm_start
+
+    torch.set_num_threads(1)
+    cfg = load_hyperparams("ppo")
+    cfg.env_kwargs = {**cfg.env_kwargs, **env_kwargs}
+    model = PPO(cfg.policy, make_train_env(cfg, 1, 0), device="cpu", n_steps=64, batch_size=64,
+                policy_kwargs=cfg.algo_kwargs["policy_kwargs"])
+    set_policy_normalization(model.policy, physical_normalizer(cfg.env_kwargs))
+    apply_warm_start(model, "ff-pd", AHCConfig.from_kwargs(**cfg.env_kwargs))
+    return model, cfg
+
+
+def test_warm_start_is_ff_pd_through_the_env():
+    """The warm-started policy, stepped through the env core, scores as ``ff-pd`` through the
+    baselines' own causal loop (an independent path: its own sampling and law)."""
+    model, cfg = _warm_started_ppo({"obs_history": 2})
+    scenario = get_scenario("moderate")
+    interface = {k: cfg.env_kwargs[k] for k in ("control_dt", "obs_history")}
+    agent = run(model, scenario, seed=0, scored_s=200.0, name="warm", agent_kwargs=interface, knowledge="causal")
+    classical = run(FFPDController(), scenario, seed=0, scored_s=200.0)
+    a, b = agent.score.heave_compensation_pct, classical.score.heave_compensation_pct
+    assert b > 99.0 and a == pytest.approx(b, abs=0.05)
+
+
+def test_warm_start_needs_the_physical_scaling():
+    from stable_baselines3 import PPO
+
+    from train.config import load_hyperparams
+    from train.train import make_train_env
+    from train.warm_start import apply_warm_start
+
+    cfg = load_hyperparams("ppo")
+    model = PPO(cfg.policy, make_train_env(cfg, 1, 0), device="cpu", n_steps=64, batch_size=64,
+                policy_kwargs=cfg.algo_kwargs["policy_kwargs"])
+    with pytest.raises(ValueError, match="physical scaling"):
+        apply_warm_start(model, "ff-pd", AHCConfig.from_kwargs(**cfg.env_kwargs))
+
+
+def test_critic_warmup_freezes_the_actor_only(tmp_path):
+    import torch
+
+    from train.train import CriticWarmup
+
+    model, cfg = _warm_started_ppo({"episode_s": 10.0})
+    actor = model.policy.action_net.weight.detach().clone()
+    critic = model.policy.value_net.weight.detach().clone()
+    model.learn(128, callback=CriticWarmup(10_000))
+    assert torch.equal(model.policy.action_net.weight, actor)
+    assert not torch.equal(model.policy.value_net.weight, critic)
+    model.learn(128, callback=CriticWarmup(0), reset_num_timesteps=False)
+    assert not torch.equal(model.policy.action_net.weight, actor)
+
+
+#: A physically plausible change of each measurement (its unit as observed): a metre of rope,
+#: payload or offset, a 0.5 m/s heave rate, 0.5 m/s^2, a fifth of the swash or of full speed.
+PLAUSIBLE = {"rope_measured": 1.0, "swash_angle": 0.2, "pressure": 0.1, "rope_speed": 0.2, "net_heave": 1.0,
+             "net_heave_velocity": 0.5, "net_heave_acceleration": 0.5, "payload_estimate": 1.0, "setpoint": 1.0,
+             "payload_error": 1.0}
+
+
+@pytest.mark.parametrize("name", sorted(shipped_agents()))
+def test_shipped_agents_respond_boundedly_to_each_input(name):
+    """Each input of the newest frame moved by a plausible amount moves the action by at most
+    half its range (the ff-pd law's largest such response is 0.71, for a 1 m payload error) and
+    its normalised value by at most the clip: no input can be a full-scale kick."""
+    agent = load_agent(name)
+    env = AHCEnv(**{**agent.env_kwargs, "episode_s": 30.0, "noise": "low"})
+    obs, _ = env.reset(seed=11)
+    history = int(agent.env_kwargs.get("obs_history", 1))
+    newest = (history - 1) * N_MEASUREMENTS
+    worst = {}
+    for k in range(400):
+        action, _ = agent.predict(obs, deterministic=True)
+        if k % 40 == 39:
+            for j, key in enumerate(OBS_NAMES):
+                for sign in (1.0, -1.0):
+                    moved = obs.copy()
+                    moved[newest + j] += sign * PLAUSIBLE[key]
+                    changed, _ = agent.predict(moved, deterministic=True)
+                    worst[key] = max(worst.get(key, 0.0), abs(float(changed[0]) - float(action[0])))
+        obs, *_ = env.step(action)
+    assert set(worst) == set(OBS_NAMES)
+    assert max(worst.values()) <= 1.0, worst
+    scales = observation_scales(AHCConfig.from_kwargs(**agent.env_kwargs))[newest:newest + N_MEASUREMENTS]
+    assert all(PLAUSIBLE[key] / scales[j] <= 10.0 for j, key in enumerate(OBS_NAMES))
+
+
+def test_nominal_winch_designs_the_warm_start():
+    """The warm start's gains come from the nominal winch, never the scenario's."""
+    from train.warm_start import ff_pd_observation_weights
+
+    c = AHCConfig.from_kwargs(payload_mass=2000.0, winch={"viscous_friction": 1.3e4})
+    np.testing.assert_array_equal(ff_pd_observation_weights(c), ff_pd_observation_weights(AHCConfig.from_kwargs()))
+    heavy = WinchParams().with_overrides(swash_time_constant_s=2.0)
+    assert not np.array_equal(ff_pd_observation_weights(c, heavy), ff_pd_observation_weights(c))
