@@ -10,7 +10,7 @@ Commands::
         [--executor local|ray] [--ray-address auto|ray://HOST:PORT] [--num-cpus N] where runs happen
         [--resume] skip the runs already stored (after a crash, or to add seeds)
     ahc-eval run --policy SPEC --scenario NAME [--seed 0] [--duration 1000] [--db PATH] [--format json]
-    ahc-eval leaderboard [--db PATH] [--format table|json|csv|markdown] [--view ranking|runs|gaps]
+    ahc-eval leaderboard [--db PATH] [--format table|json|csv|markdown] [--view ranking|runs|gaps|seeds]
     ahc-eval list                   scenarios and policies
     ahc-eval reproduce [--histories NPZ] [--duration 1000] [--format table|json|markdown]
 
@@ -52,6 +52,7 @@ from eval.db import default_db_path, open_db
 from eval.executors import EXECUTORS, run_suite_seeds, seeds_units
 from eval.findings import check_findings
 from eval.gaps import GAP_COLUMNS, gap_lines, gap_matrix
+from eval.stats import TRAINING_SEED_COLUMNS
 from eval.parallel import terminate_all
 from eval.policies import default_policy_specs, shipped_agent_names
 from eval.preflight import check_out_dir, preflight
@@ -161,7 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_board = sub.add_parser("leaderboard", help="show the stored results")
     p_board.add_argument("--db", default=argparse.SUPPRESS, help="results database (default ./ahc-eval.db or $AHC_EVAL_DB)")
     p_board.add_argument("--format", choices=BOARD_FORMATS, default="table")
-    p_board.add_argument("--view", choices=("ranking", "runs", "gaps"),
+    p_board.add_argument("--view", choices=("ranking", "runs", "gaps", "seeds"),
                          help="ranking (one row per policy), runs (one row per run) or gaps (each learned causal "
                               "policy against the best causal classical controller, per scenario and composite); "
                               "default: ranking for table/markdown, runs for json/csv")
@@ -323,6 +324,10 @@ def _cmd_leaderboard(args: argparse.Namespace) -> None:
                    title=f"ahc-eval runs ({len(rows)})")
         return
     ranked = report.ranking(rows, duration_s=args.duration)
+    if view == "seeds":
+        print_rows(report.training_seed_table(ranked, rows), args.format, TRAINING_SEED_COLUMNS,
+                   title="Agents trained on several seeds (NAME-s<k>): spread of the composite, pooled IQM")
+        return
     if view == "gaps":
         gaps = report.causal_gaps(ranked, rows)
         if args.format in ("json", "csv"):  # one row per policy and scenario

@@ -49,7 +49,8 @@ from eval.formats import to_markdown
 from eval.gaps import gap_lines, gap_matrix, gap_rows, headline_text
 from eval.paper import PAPER_COMPENSATION_PCT, TABLE_LABELS
 from eval.scenarios import HARD_SCENARIOS, PAPER_SCENARIOS, SCENARIOS, SEA_STATE_SCENARIOS, SUITE_VERSION
-from eval.stats import STATS_COLUMNS, add_seed_stats, compact_seeds, mean_over_seeds, overlap_lines
+from eval.stats import (STATS_COLUMNS, add_seed_stats, compact_seeds, mean_over_seeds, overlap_lines,
+                        training_seed_rows)
 
 #: Scenarios of the composite score (every named scenario).
 COMPOSITE_SCENARIOS = tuple(SCENARIOS)
@@ -198,6 +199,15 @@ def causal_gaps(rank_rows: Sequence[dict[str, Any]], rows: Sequence[dict[str, An
     """Each learned causal policy against the best causal classical controller, per scenario and
     in the composite (:func:`eval.gaps.gap_rows`; columns :data:`eval.gaps.GAP_COLUMNS`)."""
     return gap_rows(rank_rows, _scenario_table(rank_rows, rows, overrides, scenarios), scenarios)
+
+
+def training_seed_table(rank_rows: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]],
+                        scenarios: Sequence[str] = COMPOSITE_SCENARIOS) -> list[dict[str, Any]]:
+    """Agents trained on several seeds: the composite's spread and the pooled IQM
+    (:func:`eval.stats.training_seed_rows`, over the rows' standard scenarios)."""
+    duration_s = next((r.get("duration_s") for r in rank_rows), None)
+    standard = standard_rows(with_identities(rows), duration_s, False)[0]
+    return training_seed_rows(rank_rows, standard, scenarios)
 
 
 # --------------------------------------------------------------------------- suite tables

@@ -19,6 +19,7 @@ pandas this project installs; the computation is a few lines of numpy.
 
 from __future__ import annotations
 
+import re
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -179,6 +180,49 @@ def overlap_lines(rank_rows: Sequence[dict[str, Any]]) -> list[str]:
                 out.append(f"{a['policy']} [{a['ci95_low_pct']:.2f}, {a['ci95_high_pct']:.2f}] and {b['policy']} "
                            f"[{b['ci95_low_pct']:.2f}, {b['ci95_high_pct']:.2f}]: 95 % intervals of the IQM overlap "
                            f"over {min(a['seeds'], b['seeds'])} seeds; the data cannot tell them apart")
+    return out
+
+
+#: How an agent of one training seed is named (``ahc-train --seeds``: ``NAME-s<seed>``).
+TRAINING_SEED_PATTERN = re.compile(r"^(?P<family>.+)-s(?P<seed>[0-9]+)$")
+#: Columns of :func:`training_seed_rows`.
+TRAINING_SEED_COLUMNS = ("agent", "training_seeds", "median_seed", "composite_min_pct", "composite_median_pct",
+                         "composite_max_pct", "runs", "iqm_pct", "ci95_low_pct", "ci95_high_pct")
+
+
+def training_seed_rows(rank_rows: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]],
+                       scenarios: Sequence[str]) -> list[dict[str, Any]]:
+    """One row per agent trained on several seeds (policies ``NAME-s<k>``, two or more).
+
+    The spread of the members' composites (min, median, max; ``median_seed`` names the member
+    at the median), and the IQM with its 95 % stratified-bootstrap interval of all their runs
+    pooled: each (training seed, evaluation seed) pair is one row of the score matrix, so the
+    interval holds both sources of variation.
+    """
+    table = per_seed_scores(rows)
+    families: dict[str, list[dict[str, Any]]] = {}
+    for r in rank_rows:
+        m = TRAINING_SEED_PATTERN.match(str(r["policy"]))
+        if m and r.get("composite_pct") is not None:
+            families.setdefault(m["family"], []).append(r)
+    out = []
+    for family, members in sorted(families.items()):
+        if len(members) < 2:
+            continue
+        members = sorted(members, key=lambda r: r["composite_pct"])
+        matrices = [score_matrix(table.get(r["policy"], {}), scenarios) for r in members]
+        pooled = np.vstack([mat for mat in matrices if mat is not None]) if any(
+            mat is not None for mat in matrices) else None
+        row = {"agent": family, "training_seeds": len(members), "median_seed": members[(len(members) - 1) // 2]["policy"],
+               "composite_min_pct": members[0]["composite_pct"],
+               "composite_median_pct": float(np.median([r["composite_pct"] for r in members])),
+               "composite_max_pct": members[-1]["composite_pct"], "runs": 0,
+               "iqm_pct": None, "ci95_low_pct": None, "ci95_high_pct": None}
+        if pooled is not None:
+            summary = summarize(pooled)
+            row.update(runs=int(pooled.shape[0]), iqm_pct=summary["iqm_pct"], ci95_low_pct=summary["ci95_low_pct"],
+                       ci95_high_pct=summary["ci95_high_pct"])
+        out.append(row)
     return out
 
 

@@ -89,11 +89,13 @@ def test_randomised_sensing_refuses_bad_choices(bad, match):
 
 
 def test_ahc_train_section_is_checked():
-    assert parse_ahc_section(None, "f") == {"obs_scaling": None, "warm_start": None, "critic_warmup": None}
+    assert parse_ahc_section(None, "f") == {"obs_scaling": None, "warm_start": None, "odd_policy": None,
+                                            "critic_warmup": None}
     assert parse_ahc_section({"critic_warmup": 10}, "f")["critic_warmup"] == 10
     for bad, match in (({"warm_start": "lqg"}, "warm_start must be one of"), ({"x": 1}, "unknown key 'x'"),
                        ({"critic_warmup": -1}, "critic_warmup must be a whole number"),
-                       ({"obs_scaling": "stats"}, "obs_scaling must be one of")):
+                       ({"obs_scaling": "stats"}, "obs_scaling must be one of"),
+                       ({"odd_policy": "yes"}, "odd_policy must be one of")):
         with pytest.raises(ValueError, match=match):
             parse_ahc_section(bad, "f")
 
@@ -104,7 +106,7 @@ def _warm_started_ppo(env_kwargs):
 
     from train.config import load_hyperparams
     from train.train import make_train_env, physical_normalizer
-    from train.policies import set_policy_normalization
+    from train.policies import make_odd, set_policy_normalization
     from train.warm_start import apply_warm_start
 
     torch.set_num_threads(1)
@@ -113,6 +115,7 @@ def _warm_started_ppo(env_kwargs):
     model = PPO(cfg.policy, make_train_env(cfg, 1, 0), device="cpu", n_steps=64, batch_size=64,
                 policy_kwargs=cfg.algo_kwargs["policy_kwargs"])
     set_policy_normalization(model.policy, physical_normalizer(cfg.env_kwargs))
+    make_odd(model)
     apply_warm_start(model, "ff-pd", AHCConfig.from_kwargs(**cfg.env_kwargs))
     return model, cfg
 
@@ -156,6 +159,28 @@ def test_critic_warmup_freezes_the_actor_only(tmp_path):
     assert not torch.equal(model.policy.value_net.weight, critic)
     model.learn(128, callback=CriticWarmup(0), reset_num_timesteps=False)
     assert not torch.equal(model.policy.action_net.weight, actor)
+    assert model.policy.action_net.bias.item() == 0.0  # the odd head's bias is fixed, warm-up or not
+
+
+def test_odd_policy_is_odd_and_needs_bias_free_extractors():
+    import torch
+
+    from stable_baselines3 import PPO
+
+    from train.policies import make_odd
+
+    model, _ = _warm_started_ppo({})
+    with torch.no_grad():  # a nonlinear part, as training gives it
+        for p in model.policy.pi_features_extractor.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+        model.policy.action_net.weight.add_(0.1)
+    x = torch.randn(32, model.observation_space.shape[0])
+    mean = lambda obs: model.policy.get_distribution(obs).distribution.mean  # noqa: E731
+    torch.testing.assert_close(mean(-x), -mean(x))
+    biased = PPO("MlpPolicy", model.env, device="cpu", n_steps=64, batch_size=64, policy_kwargs=dict(
+        features_extractor_class=type(model.policy.pi_features_extractor), net_arch=dict(pi=[], vf=[8])))
+    with pytest.raises(ValueError, match="bias=False"):
+        make_odd(biased)
 
 
 #: A physically plausible change of each measurement (its unit as observed): a metre of rope,

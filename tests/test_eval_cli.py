@@ -163,7 +163,7 @@ def test_evaluation_imports_no_training_code_and_no_torch():
         import sys
         import eval.cli, eval.suite, eval.runners, eval.policies, eval.reproduce, eval.findings, eval.harness
         from eval.policies import shipped_agent_names
-        assert shipped_agent_names() == ["ppo", "sac"], shipped_agent_names()
+        assert shipped_agent_names() == ["ppo"], shipped_agent_names()
         bad = sorted(m for m in sys.modules if m.split(".")[0] in ("train", "torch", "stable_baselines3"))
         print(bad)
     """)

@@ -354,7 +354,7 @@ def test_policy_resolution(user_policies, tiny_agent):
 
 def test_space_mismatch_says_what_differs(user_policies, tiny_agent, tmp_path):
     wrong = resolve_policy(f"{user_policies}:wrong")
-    with pytest.raises(ValueError, match=r"observation shape \(5,\) \(policy\) vs \(9,\) \(env\)"):
+    with pytest.raises(ValueError, match=r"observation shape \(5,\) \(policy\) vs \(10,\) \(env\)"):
         check_policy_spaces(wrong, get_scenario("moderate"))
     # The same network with a card claiming a 4-sample preview.
     zip_path = tmp_path / "claims.zip"
@@ -365,7 +365,7 @@ def test_space_mismatch_says_what_differs(user_policies, tiny_agent, tmp_path):
     zip_path.with_suffix(".json").write_text(json.dumps(card))
     claims = resolve_policy(str(zip_path))
     assert claims.knowledge == "preview" and claims.preview_s == 2.0
-    with pytest.raises(ValueError, match=r"observation shape \(9,\) \(agent\) vs \(13,\) \(env\).*preview"):
+    with pytest.raises(ValueError, match=r"observation shape \(10,\) \(agent\) vs \(14,\) \(env\).*preview"):
         run_one(claims, get_scenario("moderate"), 0, 10.0)
 
 

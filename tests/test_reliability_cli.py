@@ -361,10 +361,19 @@ def test_a_text_action_is_refused_naming_the_policy(mod):
 
 
 def _agent_copy(tmp_path: Path, card: dict | None = None, algo: str = "ppo") -> Path:
+    """The shipped ppo (or, for ``algo="sac"``, a tiny untrained SAC with ppo's card saying
+    sac: no SAC is shipped) at ``tmp_path/agent.zip``, with ``card``'s fields over its card."""
     z = tmp_path / "agent.zip"
-    shutil.copy(AGENTS / f"{algo}.zip", z)
+    base = json.loads((AGENTS / "ppo.json").read_text())
+    if algo == "sac":
+        import gymnasium as gym
+        from stable_baselines3 import SAC
+
+        SAC("MlpPolicy", gym.make("AHC-v0"), buffer_size=10, learning_starts=1, device="cpu").save(z)
+        base["algo"] = "sac"
+    else:
+        shutil.copy(AGENTS / f"{algo}.zip", z)
     if card is not None:
-        base = json.loads((AGENTS / f"{algo}.json").read_text())
         base.update(card)
         z.with_suffix(".json").write_text(json.dumps(base))
     return z
@@ -435,7 +444,7 @@ def test_the_shipped_hyperparameters_still_name_their_extractor():
     for algo in ("ppo", "sac"):
         cfg = load_hyperparams(algo)
         assert cfg.algo_kwargs["policy_kwargs"]["features_extractor_class"] is SkipMlpExtractor
-        assert cfg.normalize == {"norm_obs": True, "norm_reward": False}
+        assert cfg.normalize is None and cfg.ahc["obs_scaling"] == "physical"  # the policy's fixed scales
     # the same strings as rl-baselines3-zoo evaluates them (plain eval) give the same values
     text = textwrap.dedent((ROOT / "train" / "hyperparams" / "ppo.yml").read_text())
     import yaml

@@ -32,7 +32,7 @@ from train.train import card_obs_stats
 
 ROOT = Path(__file__).resolve().parents[1]
 
-SHIPPED = ("ppo", "sac")
+SHIPPED = ("ppo",)
 #: Several scenarios' conditions; the offset run steps its setpoint inside the 1000 steps (a
 #: component that was constant in training, so the normaliser's variance floor is exercised).
 CONDITIONS = {"slight": get_scenario("slight").env_kwargs, "rough": get_scenario("rough").env_kwargs,
@@ -52,6 +52,11 @@ def _plain(name: str):
 
 def _card(name: str) -> dict:
     return json.loads(shipped_agents()[name].with_suffix(".json").read_text())
+
+
+def _n_obs(name: str) -> int:
+    """Observation length of a shipped agent's interface."""
+    return int(gym.make("AHC-v0", **_card(name)["env_kwargs"]).observation_space.shape[0])
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -168,26 +173,26 @@ def test_resuming_a_shipped_agent_needs_no_flag_and_normalises_once(tmp_path):
 
     assert agent_card.verified_shipped(shipped_agents()["ppo"])
     out = tmp_path / "r"
-    # One more rollout at a negligible learning rate (a --timesteps at or below its 750k steps is
-    # refused): the weights stay the shipped ones, then one validation through VecNormalize, a save.
+    # One more rollout at a negligible learning rate (a --timesteps at or below its steps is
+    # refused): the weights stay the shipped ones, then one validation, a save.
     config = tmp_path / "ppo-lr0.yml"
     text = (ROOT / "train" / "hyperparams" / "ppo.yml").read_text()
     text = re.sub(r"(?m)^  learning_rate: .*$", "  learning_rate: !!float 1e-12", text)
     config.write_text(re.sub(r"(?m)^  n_epochs: .*$", "  n_epochs: 1", text))
+    done = int(_card("ppo")["training"]["timesteps"])
     rc = main(["--algo", "ppo", "--resume", str(shipped_agents()["ppo"]), "--out", str(out), "--config", str(config),
-               "--timesteps", "750001", "--eval-seeds", "1", "--eval-scored-s", "20", "--quiet"])
+               "--timesteps", str(done + 1), "--eval-seeds", "1", "--eval-scored-s", "20", "--quiet"])
     assert rc == 0
     card = json.loads((out / "ppo.json").read_text())
     assert card["normalization"] == IN_POLICY and card["obs_normalization"] is None
-    # Validated with the live model behind VecNormalize: normalising twice would wreck this.
+    # Validated with the live model: normalising twice (or not at all) would wreck this.
     assert min(card["training"]["validation"][s] for s in ("slight", "moderate", "rough")) > 90.0
-    shipped = card_obs_stats(_card("ppo"))
-    assert card["training"]["obs_stats"]["count"] > shipped["count"]  # the rollout's 4096 steps
+    assert card_obs_stats(card) == card_obs_stats(_card("ppo"))  # the fixed scales travel on
     resumed = load_agent(out / "ppo.zip")
-    obs = np.random.default_rng(1).normal(size=(64, 9)).astype(np.float32)
-    # the shipped weights behind statistics that moved by the 0.5 % of new steps: close, where
-    # normalising twice would be off by the order of the action itself
-    np.testing.assert_allclose(resumed.predict(obs)[0], load_agent("ppo").predict(obs)[0], atol=2e-2)
+    obs = np.random.default_rng(1).normal(size=(64, _n_obs("ppo"))).astype(np.float32)
+    # the shipped weights after one update at a negligible rate: the same actions to float rounding,
+    # where normalising twice would be off by the order of the action itself
+    np.testing.assert_allclose(resumed.predict(obs)[0], load_agent("ppo").predict(obs)[0], atol=1e-5)
 
 
 def _strip_normaliser(src: Path, dst: Path) -> Path:
@@ -217,7 +222,7 @@ def test_a_zip_from_before_the_normaliser_loads_with_its_cards_statistics(tmp_pa
     old.with_suffix(".json").write_text(json.dumps(card))
     agent = load_agent(old)
     assert agent.normalizer is not None
-    obs = (np.random.default_rng(3).normal(size=(200, 9)) * 2).astype(np.float32)
+    obs = (np.random.default_rng(3).normal(size=(200, _n_obs("ppo"))) * 2).astype(np.float32)
     assert np.array_equal(agent.predict(obs)[0], load_agent("ppo").predict(obs)[0])
     # Both the policy's normaliser and the card's would normalise twice: refused, naming why.
     card["normalization"] = IN_POLICY
@@ -240,6 +245,6 @@ def test_ship_bakes_an_old_cards_statistics_into_the_policy(tmp_path):
     assert shipped["obs_normalization"] is None and shipped["normalization"] == IN_POLICY
     assert shipped["training"]["obs_stats"] == card["obs_normalization"]
     assert shipped["training"]["sha256"] == agent_card.file_sha256(out)
-    obs = (np.random.default_rng(4).normal(size=(200, 9)) * 2).astype(np.float32)
+    obs = (np.random.default_rng(4).normal(size=(200, _n_obs("ppo"))) * 2).astype(np.float32)
     plain = sb3.PPO.load(out, device="cpu")
     assert np.array_equal(plain.predict(obs, deterministic=True)[0], load_agent("ppo").predict(obs)[0])

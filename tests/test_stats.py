@@ -119,3 +119,25 @@ def test_mean_over_seeds_averages_each_policy_and_scenario():
     by = {r["scenario"]: r for r in out}
     assert by["slight"]["heave_compensation_pct"] == 85.0 and by["rough"]["heave_compensation_pct"] == 65.0
     assert by["slight"]["rms_compensated_m"] == pytest.approx(0.015) and by["slight"]["seeds"] == 2
+
+
+def test_training_seed_rows_give_the_spread_and_the_pooled_iqm():
+    from eval.stats import training_seed_rows
+    from train.seeds import seed_name
+
+    scen = ["slight", "rough"]
+    members = {seed_name("ag", k): {"slight": [90.0 + k, 91.0 + k], "rough": [80.0 + 2 * k, 81.0 + 2 * k]}
+               for k in range(3)}
+    rows = [r for name, table in members.items() for r in _rows(name, "causal", table)]
+    rows += _rows("solo-s0", "causal", {"slight": [50.0, 50.0], "rough": [50.0, 50.0]})  # one seed: no family
+    ranked = ranking(rows, scen)
+    out = training_seed_rows(ranked, rows, scen)
+    assert [r["agent"] for r in out] == ["ag"]
+    (row,) = out
+    composites = sorted(r["composite_pct"] for r in ranked if r["policy"].startswith("ag-"))
+    assert (row["composite_min_pct"], row["composite_median_pct"], row["composite_max_pct"]) == \
+        (composites[0], composites[1], composites[2])
+    assert row["median_seed"] == "ag-s1" and row["training_seeds"] == 3 and row["runs"] == 6
+    pooled = [v for table in members.values() for sc in scen for v in table[sc]]
+    assert row["iqm_pct"] == pytest.approx(iqm(np.array(pooled)))
+    assert row["ci95_low_pct"] < row["iqm_pct"] < row["ci95_high_pct"]

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -22,7 +23,7 @@ from train.config import HYPERPARAMS_DIR, load_hyperparams, read_yaml
 from train.train import train, validation_seed
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = ("ppo", "sac")
+SHIPPED = ("ppo",)
 
 
 @pytest.fixture(autouse=True)
@@ -55,19 +56,20 @@ def test_cli_trains_a_loadable_agent(algo, tmp_path):
     assert card["algo"] == algo and card["env_id"] == "AHC-v0" and card["knowledge"] == "causal"
     assert card["env_kwargs"]["control_dt"] == 0.05 and "randomize" in card["training"]["env_kwargs"]
     assert card["training"]["timesteps"] >= 300 and card["training"]["seed"] == 3
-    # The statistics are inside the policy; the card keeps them for a resumed run.
+    # The fixed physical scales are inside the policy; the card records them.
+    n_obs = gym.make("AHC-v0", **card["env_kwargs"]).observation_space.shape[0]
     assert card["obs_normalization"] is None and card["normalization"] == "in-policy"
-    assert len(card["training"]["obs_stats"]["mean"]) == 9
+    assert card["training"]["obs_scaling"] == "physical" and len(card["training"]["obs_scales"]) == n_obs
     # Provenance without the machine's paths: the tmp config and --out are outside the repository
     # and the working directory, so only their names are kept.
     assert absolute_paths(card) == [], absolute_paths(card)
     assert card["training"]["config"] == f"{algo}.yml [AHC-v0]"
     assert card["training"]["package_version"] == ahc_env.__version__
     assert card["training"]["git_commit"] is None or len(card["training"]["git_commit"]) == 40
-    assert (tmp_path / f"{algo}_curve.csv").read_text().startswith("timesteps,wall_s,slight,moderate,rough,mean")
+    assert (tmp_path / f"{algo}_curve.csv").read_text().startswith("timesteps,wall_s,slight,moderate,rough,offset,")
     assert (tmp_path / f"{algo}_curve.png").exists() and (tmp_path / f"{algo}_best.zip").exists()
     agent = load_agent(zip_path)
-    action, _ = agent.predict(np.zeros(9, dtype=np.float32))
+    action, _ = agent.predict(np.zeros(n_obs, dtype=np.float32))
     assert action.shape == (1,) and np.all(np.abs(action) <= 1)
     # Resume continues from the checkpoint's step count (a run's own zip: trusted explicitly).
     resume = ["--algo", algo, "--config", str(conf), "--timesteps", "400", "--out", str(tmp_path / "r"),
@@ -84,7 +86,7 @@ def test_seeds_reproducible(tmp_path):
               overrides={"n_steps": 64, "batch_size": 64, "n_epochs": 1}, verbose=0)
     b = train("ppo", timesteps=128, seed=5, n_envs=2, out=tmp_path / "b", eval_seeds=1, eval_scored_s=2,
               overrides={"n_steps": 64, "batch_size": 64, "n_epochs": 1}, verbose=0)
-    obs = np.linspace(-1, 1, 9).astype(np.float32)
+    obs = np.linspace(-1, 1, load_agent(a).model.observation_space.shape[0]).astype(np.float32)
     assert np.array_equal(load_agent(a).predict(obs)[0], load_agent(b).predict(obs)[0])
 
 
@@ -169,7 +171,7 @@ def test_checkpoint_with_other_spaces_is_refused(tmp_path):
 
     other = SAC("MlpPolicy", gym.make("AHC-v0", preview_steps=3), learning_starts=10, buffer_size=100, device="cpu")
     other.save(tmp_path / "preview.zip")
-    with pytest.raises(ValueError, match=r"observation shape \(12,\) \(checkpoint\) vs \(9,\)"):
+    with pytest.raises(ValueError, match=r"observation shape \(13,\) \(checkpoint\) vs \(10,\)"):
         train("sac", timesteps=10, out=tmp_path / "o", resume=tmp_path / "preview.zip", verbose=0, trust=True)
     with pytest.raises(ValueError, match="observation"):
         check_model_spaces(other, gym.make("AHC-v0").observation_space, other.action_space, "x")
@@ -178,13 +180,15 @@ def test_checkpoint_with_other_spaces_is_refused(tmp_path):
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_zoo_format_parses(algo):
     data = read_yaml(HYPERPARAMS_DIR / f"{algo}.yml")
-    assert set(data) == {"AHC-v0"}
+    assert set(data) <= {"AHC-v0", "ahc-train"}  # rl_zoo3 reads the env id's entry only
     entry = data["AHC-v0"]
     for key in ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs"):
         assert key in entry
     cfg = load_hyperparams(algo)
-    assert cfg.normalize == {"norm_obs": True, "norm_reward": False}
-    assert cfg.env_kwargs["randomize"]["hs_m"] == [1.5, 5.9]
+    assert cfg.normalize is None and cfg.ahc["obs_scaling"] == "physical"  # fixed scales, no VecNormalize
+    assert cfg.env_kwargs["randomize"]["hs_m"] == [1.0, 6.5]
+    assert cfg.env_kwargs["randomize"]["heading_deg"] == [0.0, 360.0]  # headings all round
+    assert set(cfg.env_kwargs["randomize"]["mru"]) == {"ideal", "realistic"}
     assert cfg.algo_kwargs["policy_kwargs"]["net_arch"]
 
 

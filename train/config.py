@@ -43,6 +43,9 @@ AHC_TRAIN_KEYS = {
     "obs_scaling": (None, "physical"),
     # "ff-pd": the actor's linear head starts as the ff-pd law (train/warm_start.py).
     "warm_start": (None, "ff-pd"),
+    # true: the actor's head has no bias (fixed at zero) and its extractor none either
+    # (features_extractor_kwargs bias=False): the action is an odd function of the inputs.
+    "odd_policy": (None, False, True),
     # env steps during which only the critic learns (the actor frozen): a warm-started actor
     # is not moved by the advantages of an untrained value function. An int >= 0.
     "critic_warmup": int,
@@ -193,7 +196,9 @@ def parse_ahc_section(section: Any, source: str) -> dict[str, Any]:
     for key, value in section.items():
         if key not in AHC_TRAIN_KEYS:
             raise ValueError(f"{source}: {AHC_TRAIN_SECTION} got unknown key {key!r}; allowed: {list(AHC_TRAIN_KEYS)}")
-        if AHC_TRAIN_KEYS[key] is int:
+        if value is None:  # off (a parsed section lists every key)
+            pass
+        elif AHC_TRAIN_KEYS[key] is int:
             value = whole_number(f"{source}: {AHC_TRAIN_SECTION}.{key}", value, 0)
         elif value not in AHC_TRAIN_KEYS[key]:
             raise ValueError(f"{source}: {AHC_TRAIN_SECTION}.{key} must be one of {list(AHC_TRAIN_KEYS[key])}, "

@@ -40,9 +40,17 @@ class SkipMlpExtractor(BaseFeaturesExtractor):
         A flat Box (its length sizes the normaliser's buffers).
     hidden : tuple of int
         Widths of the MLP's layers.
+    bias : bool
+        Whether the MLP's layers have biases. Without (``bias=False``) the features are an odd
+        function of the normalised observation (tanh is odd): with an actor head whose bias is
+        fixed at zero (ahc-train's ``odd_policy``) the action is then odd too, ``a(-x) = -a(x)``,
+        as the linearised winch is symmetric. Such a policy cannot learn a constant command
+        offset, which no reward gradient would correct in big seas and which a slight sea
+        cannot afford (a 3 mm payload offset is 10 % of its heave).
     """
 
-    def __init__(self, observation_space: gym.spaces.Box, hidden: tuple[int, ...] = (64, 64)) -> None:
+    def __init__(self, observation_space: gym.spaces.Box, hidden: tuple[int, ...] = (64, 64),
+                 bias: bool = True) -> None:
         n_in = int(np.prod(observation_space.shape))
         super().__init__(observation_space, n_in + (hidden[-1] if hidden else 0))
         self.register_buffer("obs_mean", th.zeros(n_in, dtype=th.float64))
@@ -51,7 +59,7 @@ class SkipMlpExtractor(BaseFeaturesExtractor):
         layers: list[nn.Module] = []
         last = n_in
         for width in hidden:
-            layers += [nn.Linear(last, width), nn.Tanh()]
+            layers += [nn.Linear(last, width, bias=bias), nn.Tanh()]
             last = width
         self.mlp = nn.Sequential(*layers)
 
@@ -85,6 +93,33 @@ class SkipMlpExtractor(BaseFeaturesExtractor):
             state_dict.setdefault(prefix + name, getattr(self, name).clone())
         super()._load_from_state_dict(state_dict, prefix, local_metadata, strict, missing_keys, unexpected_keys,
                                       error_msgs)
+
+
+def actor_head(model: Any) -> nn.Linear:
+    """The linear layer that gives an SB3 model's action mean: PPO's ``action_net``, SAC's
+    ``actor.mu`` (before the tanh squash)."""
+    policy = model.policy
+    if hasattr(policy, "action_net"):
+        return policy.action_net
+    actor = getattr(policy, "actor", None)
+    if actor is not None and hasattr(actor, "mu"):
+        return actor.mu
+    raise ValueError(f"{type(policy).__name__} has no linear action head (PPO or SAC policies have one)")
+
+
+def make_odd(model: Any) -> None:
+    """Fix the actor head's bias at zero (not trained) so that, over bias-free extractors, the
+    action mean is odd in the observation (:class:`SkipMlpExtractor`'s ``bias``); ValueError
+    if an extractor's MLP has biases."""
+    extractors = normalizing_extractors(model.policy)
+    if not extractors:
+        raise ValueError("odd_policy needs the SkipMlpExtractor features extractor (policy_kwargs)")
+    if any(layer.bias is not None for ex in extractors for layer in ex.mlp if isinstance(layer, nn.Linear)):
+        raise ValueError("odd_policy needs bias-free extractors: features_extractor_kwargs=dict(..., bias=False)")
+    head = actor_head(model)
+    with th.no_grad():
+        head.bias.zero_()
+    head.bias.requires_grad_(False)
 
 
 def normalizing_extractors(policy: nn.Module) -> list[SkipMlpExtractor]:
@@ -121,5 +156,5 @@ def baked_normalization(model: Any, normalizer: Any | None) -> Iterator[bool]:
         set_policy_normalization(model.policy, None)
 
 
-__all__ = ["NORM_BUFFERS", "SkipMlpExtractor", "baked_normalization", "normalizing_extractors",
-           "set_policy_normalization"]
+__all__ = ["NORM_BUFFERS", "SkipMlpExtractor", "actor_head", "baked_normalization", "make_odd",
+           "normalizing_extractors", "set_policy_normalization"]

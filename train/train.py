@@ -50,7 +50,7 @@ from eval.policies import as_policy
 from eval.runners import drive
 from train.checkpoint import apply_resume_hyperparams, checkpoint_timesteps, load_checkpoint
 from train.config import AHC_TRAIN_SECTION, ENV_ID, TrainConfig, load_hyperparams, parse_entry
-from train.policies import baked_normalization, normalizing_extractors, set_policy_normalization
+from train.policies import baked_normalization, make_odd, normalizing_extractors, set_policy_normalization
 from train.warm_start import apply_warm_start
 from train.wrappers import VEC_EQUIVALENTS
 
@@ -204,9 +204,17 @@ def save_agent(model, env, path: str | os.PathLike[str], algo: str, train_env_kw
 
 
 def card_obs_stats(card: dict[str, Any]) -> dict[str, Any] | None:
-    """The ``VecNormalize`` statistics a card records (in-policy agents keep them in ``training``)."""
+    """The observation statistics a card records, in ``VecNormalize``'s form (in-policy agents keep
+    them in ``training``); for the physical scaling the equivalent statistics, mean 0 and variance
+    the squared scale (``epsilon`` 0: :class:`~ahc_env.agent_card.ObsNormalizer` gets the scales
+    back exactly)."""
+    training = card.get("training", {})
+    if training.get("obs_scaling") == "physical" and "obs_scales" in training:
+        scales = np.asarray(training["obs_scales"], dtype=np.float64)
+        return {"mean": [0.0] * scales.size, "var": (scales**2).tolist(), "epsilon": 0.0,
+                "clip": float(training.get("obs_clip", PHYSICAL_CLIP))}
     if card.get("normalization") == IN_POLICY:
-        return card.get("training", {}).get("obs_stats")
+        return training.get("obs_stats")
     return card.get("obs_normalization")
 
 
@@ -235,17 +243,23 @@ class CriticWarmup(BaseCallback):
         self.frozen: list[torch.nn.Parameter] = []
 
     def _on_training_start(self) -> None:
-        if self.num_timesteps < self.steps:
-            self.frozen = actor_parameters(self.model)
+        if self.num_timesteps < self.steps:  # what is fixed anyway (an odd head's bias) stays fixed
+            self.frozen = [p for p in actor_parameters(self.model) if p.requires_grad]
             for p in self.frozen:
                 p.requires_grad_(False)
 
     def _on_step(self) -> bool:
         if self.frozen and self.num_timesteps >= self.steps:
-            for p in self.frozen:
-                p.requires_grad_(True)
-            self.frozen = []
+            self._thaw()
         return True
+
+    def _on_training_end(self) -> None:  # a run shorter than the warm-up leaves nothing frozen
+        self._thaw()
+
+    def _thaw(self) -> None:
+        for p in self.frozen:
+            p.requires_grad_(True)
+        self.frozen = []
 
 
 class ValidationCallback(BaseCallback):
@@ -360,6 +374,8 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
         "python": platform.python_version(), "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, 1 torch thread",
         **{key: value for key, value in cfg.ahc.items() if value is not None},
     }
+    if cfg.ahc["obs_scaling"] == "physical":
+        training.update(obs_scales=physical_normalizer(cfg.env_kwargs).scale.tolist(), obs_clip=PHYSICAL_CLIP)
     if resume is not None:
         model = load_checkpoint(cls, resume, env)
         apply_resume_hyperparams(model, cfg)
@@ -380,6 +396,8 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
         if find_vecnormalize(env) is not None and any(not ex.is_identity() for ex in normalizing_extractors(model.policy)):
             raise ValueError(f"checkpoint {resume} normalises inside its policy but has no card with the statistics "
                              f"beside it; VecNormalize would normalise a second time")
+        if cfg.ahc["odd_policy"]:
+            make_odd(model)
         remaining = max(total - model.num_timesteps, 0)
         reset = False
     else:
@@ -387,6 +405,8 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
                     **cfg.algo_kwargs)
         if cfg.ahc["obs_scaling"] == "physical":
             set_policy_normalization(model.policy, physical_normalizer(cfg.env_kwargs))
+        if cfg.ahc["odd_policy"]:
+            make_odd(model)
         if cfg.ahc["warm_start"]:
             apply_warm_start(model, cfg.ahc["warm_start"], AHCConfig.from_kwargs(**cfg.env_kwargs))
         remaining, reset = total, True

@@ -25,7 +25,7 @@ from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import N_MEASUREMENTS, OBS_NAMES
 from ahc_env.plant import WinchParams
 from baselines.ff_pd import FFPDConfig, ff_pd_gains
-from train.policies import normalizing_extractors
+from train.policies import actor_head, normalizing_extractors
 
 #: The warm starts ahc-train knows (the ``ahc-train`` section's ``warm_start``).
 WARM_STARTS = ("ff-pd",)
@@ -49,16 +49,6 @@ def ff_pd_observation_weights(config: AHCConfig, nominal: WinchParams | None = N
     return w / config.command_scale
 
 
-def _head(model: Any) -> th.nn.Linear:
-    policy = model.policy
-    if hasattr(policy, "action_net"):  # PPO / A2C: the Gaussian's mean
-        return policy.action_net
-    actor = getattr(policy, "actor", None)
-    if actor is not None and hasattr(actor, "mu"):  # SAC: the mean before the tanh squash
-        return actor.mu
-    raise ValueError(f"warm start: {type(policy).__name__} has no linear action head (PPO or SAC policies have one)")
-
-
 def apply_warm_start(model: Any, kind: str, config: AHCConfig) -> None:
     """Set ``model``'s linear action head to the ``kind`` law (:data:`WARM_STARTS`) on the
     normalised inputs its policy computes, the nonlinear part's weights to zero.
@@ -70,7 +60,7 @@ def apply_warm_start(model: Any, kind: str, config: AHCConfig) -> None:
     if kind not in WARM_STARTS:
         raise ValueError(f"warm_start must be one of {list(WARM_STARTS)}, got {kind!r}")
     extractors = normalizing_extractors(model.policy)
-    head = _head(model)
+    head = actor_head(model)
     if not extractors:
         raise ValueError("warm start needs the SkipMlpExtractor features extractor (policy_kwargs)")
     n = int(extractors[0].obs_mean.shape[0])
@@ -87,7 +77,8 @@ def apply_warm_start(model: Any, kind: str, config: AHCConfig) -> None:
     with th.no_grad():
         head.weight.zero_()
         head.weight[0, :n] = th.as_tensor(w * scale, dtype=head.weight.dtype)
-        head.bias.zero_()
+        if head.bias.requires_grad:  # an odd policy's head has its bias fixed at zero already
+            head.bias.zero_()
         log_std = getattr(getattr(model.policy, "actor", None), "log_std", None)
         if isinstance(log_std, th.nn.Linear):  # SAC: a state-dependent spread, started small and even
             log_std.weight.zero_()
