@@ -90,12 +90,10 @@ def test_seeds_reproducible(tmp_path):
     assert np.array_equal(load_agent(a).predict(obs)[0], load_agent(b).predict(obs)[0])
 
 
-#: Heave compensation (%) of the shipped agents on evaluation seed 0, 20 s scored, measured with
-#: ``eval.harness.run`` (ppo 97.90 / 99.14 / 98.30, sac 96.53 / 99.43 / 98.19 in slight / moderate /
-#: rough); each threshold is 0.5 point below, so a regression of the agent, its card's
-#: normalisation or the runner fails.
-SHIPPED_FLOORS = {"ppo": {"slight": 97.4, "moderate": 98.6, "rough": 97.8},
-                  "sac": {"slight": 96.0, "moderate": 98.9, "rough": 97.7}}
+#: Heave compensation (%) of the shipped agent on evaluation seed 0, 20 s scored, measured with
+#: ``eval.harness.run`` (ppo 99.41 / 99.92 / 99.77 in slight / moderate / rough); each threshold is
+#: 0.5 point below, so a regression of the agent, its in-policy scaling or the runner fails.
+SHIPPED_FLOORS = {"ppo": {"slight": 98.9, "moderate": 99.4, "rough": 99.2}}
 
 
 @pytest.mark.parametrize("name", SHIPPED)
