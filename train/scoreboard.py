@@ -1,6 +1,6 @@
 """Score agents next to the baselines on the leaderboard's scenarios (for the README table).
 
-``python -m train.scoreboard [--agents ppo sac] [--baselines pd mpc mpc-tuned] [--scored-s 1000]
+``python -m train.scoreboard [--agents ppo] [--baselines pd mpc mpc-tuned] [--scored-s 1000]
 [--seed 0] [--json OUT.json]`` prints a markdown table of heave compensation (%) per scenario,
 scored by :func:`eval.harness.run` on the held-out evaluation seed.
 """
@@ -40,7 +40,7 @@ def score_all(agents, baselines_, scenarios, scored_s: float, seed: int) -> dict
 def main(argv=None) -> int:
     torch.set_num_threads(1)
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--agents", nargs="*", default=["ppo", "sac"])
+    p.add_argument("--agents", nargs="*", default=["ppo"])
     p.add_argument("--baselines", nargs="*", default=["pd", "mpc", "mpc-tuned"])
     p.add_argument("--scenarios", nargs="*", default=list(DEFAULT_SCENARIOS))
     p.add_argument("--scored-s", type=float, default=SCORED_S)
