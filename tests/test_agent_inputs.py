@@ -225,3 +225,19 @@ def test_nominal_winch_designs_the_warm_start():
     np.testing.assert_array_equal(ff_pd_observation_weights(c), ff_pd_observation_weights(AHCConfig.from_kwargs()))
     heavy = WinchParams().with_overrides(swash_time_constant_s=2.0)
     assert not np.array_equal(ff_pd_observation_weights(c, heavy), ff_pd_observation_weights(c))
+
+
+def test_the_card_interface_keeps_the_forecast_and_the_frames():
+    """An agent trained on the predictor's forecast or on stacked frames is scored with them
+    (the card's interface carries ``preview`` and ``obs_history``) and stays causal."""
+    from eval.policies import INTERFACE_KWARGS
+    from train.train import INTERFACE_KEYS, interface_kwargs, interface_knowledge
+
+    assert set(INTERFACE_KEYS) <= set(INTERFACE_KWARGS)
+    forecast = interface_kwargs({"preview_steps": 4, "preview_dt": 0.25, "preview": "predicted", "obs_history": 3,
+                                 "sea_state": "rough"})
+    assert forecast == {"control_dt": 0.05, "command_scale": 5.0, "preview_steps": 4, "preview_dt": 0.25,
+                        "preview": "predicted", "obs_history": 3}
+    assert interface_knowledge(forecast) == "causal"
+    assert interface_knowledge(interface_kwargs({"preview_steps": 4})) == "preview"
+    assert interface_kwargs({}) == {"control_dt": 0.05, "command_scale": 5.0, "preview_steps": 0, "preview_dt": 0.5}
