@@ -149,7 +149,7 @@ def test_warm_start_needs_the_physical_scaling():
 def test_critic_warmup_freezes_the_actor_only(tmp_path):
     import torch
 
-    from train.train import CriticWarmup
+    from train.warm_start import CriticWarmup
 
     model, cfg = _warm_started_ppo({"episode_s": 10.0})
     actor = model.policy.action_net.weight.detach().clone()

@@ -51,7 +51,7 @@ from eval.runners import drive
 from train.checkpoint import apply_resume_hyperparams, checkpoint_timesteps, load_checkpoint
 from train.config import AHC_TRAIN_SECTION, ENV_ID, TrainConfig, load_hyperparams, parse_entry
 from train.policies import baked_normalization, make_odd, normalizing_extractors, set_policy_normalization
-from train.warm_start import apply_warm_start
+from train.warm_start import CriticWarmup, apply_warm_start
 from train.wrappers import VEC_EQUIVALENTS
 
 #: Env arguments that define the agent's interface to the plant: the leaderboard must build
@@ -59,8 +59,7 @@ from train.wrappers import VEC_EQUIVALENTS
 INTERFACE_KEYS = ("control_dt", "command_scale", "preview_steps", "preview_dt", "preview", "obs_history")
 #: Clip of the physical scaling, in scales: a 1 m payload error (10 scales of 0.1 m) reaches it.
 PHYSICAL_CLIP = 10.0
-#: Validation seas: name -> AHC-v0 condition.
-#: The paper's three seas and one of each hard condition the suite holds (a payload offset, high
+#: Validation seas, name -> AHC-v0 condition: the paper's three seas and one of each hard condition the suite holds (a payload offset, high
 #: encoder noise, the realistic MRU, a swash-saturating beam sea): on validation seeds, never
 #: the evaluation seeds, so selecting the best model does not tune on the leaderboard.
 VALIDATION_SEAS = {"slight": {"sea_state": "slight"}, "moderate": {"sea_state": "moderate"},
@@ -168,7 +167,8 @@ def write_card(zip_path: Path, algo: str, name: str, stats: dict[str, Any] | Non
     card = {
         "name": name, "algo": algo, "env_id": ENV_ID, "env_kwargs": interface,
         "knowledge": interface_knowledge(interface),
-        "preview_s": interface["preview_steps"] * interface["preview_dt"] if interface_knowledge(interface) == "preview" else 0.0,
+        "preview_s": (interface["preview_steps"] * interface["preview_dt"]
+                      if interface_knowledge(interface) == "preview" else 0.0),
         "obs_normalization": None if in_policy else stats,
         **({"normalization": IN_POLICY} if in_policy else {}),
         "training": {**training, "env_kwargs": train_env_kwargs, "sha256": file_sha256(zip_path),
@@ -216,50 +216,6 @@ def card_obs_stats(card: dict[str, Any]) -> dict[str, Any] | None:
     if card.get("normalization") == IN_POLICY:
         return training.get("obs_stats")
     return card.get("obs_normalization")
-
-
-def actor_parameters(model: Any) -> list[torch.nn.Parameter]:
-    """The parameters that shape the actor's action (PPO: its extractor, head and log std; SAC:
-    the actor network), not the critic's."""
-    policy = model.policy
-    if hasattr(policy, "actor"):
-        return list(policy.actor.parameters())
-    modules = [getattr(policy, "pi_features_extractor", None), getattr(policy, "action_net", None)]
-    params = [p for m in modules if m is not None for p in m.parameters()]
-    if getattr(policy, "log_std", None) is not None:
-        params.append(policy.log_std)
-    if getattr(policy, "share_features_extractor", False):
-        raise ValueError("critic_warmup needs share_features_extractor=False (a shared extractor is the critic's too)")
-    return params
-
-
-class CriticWarmup(BaseCallback):
-    """Freeze the actor until ``steps`` env steps have been taken (SB3 then skips its parameters:
-    they get no gradient), so only the critic learns at first."""
-
-    def __init__(self, steps: int) -> None:
-        super().__init__(0)
-        self.steps = int(steps)
-        self.frozen: list[torch.nn.Parameter] = []
-
-    def _on_training_start(self) -> None:
-        if self.num_timesteps < self.steps:  # what is fixed anyway (an odd head's bias) stays fixed
-            self.frozen = [p for p in actor_parameters(self.model) if p.requires_grad]
-            for p in self.frozen:
-                p.requires_grad_(False)
-
-    def _on_step(self) -> bool:
-        if self.frozen and self.num_timesteps >= self.steps:
-            self._thaw()
-        return True
-
-    def _on_training_end(self) -> None:  # a run shorter than the warm-up leaves nothing frozen
-        self._thaw()
-
-    def _thaw(self) -> None:
-        for p in self.frozen:
-            p.requires_grad_(True)
-        self.frozen = []
 
 
 class ValidationCallback(BaseCallback):

@@ -1,4 +1,5 @@
-"""Warm start: the actor's linear head begins as the ``ff-pd`` law, then training changes it freely.
+"""Warm start: the actor's linear head begins as the ``ff-pd`` law, then training changes it freely;
+:class:`CriticWarmup` keeps the actor still while the critic first learns its returns.
 
 ``ff-pd`` (:mod:`baselines.ff_pd`) is linear in AHC-v0's observation::
 
@@ -20,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
 
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import N_MEASUREMENTS, OBS_NAMES
@@ -85,4 +87,48 @@ def apply_warm_start(model: Any, kind: str, config: AHCConfig) -> None:
             log_std.bias.fill_(SAC_LOG_STD_INIT)
 
 
-__all__ = ["WARM_STARTS", "apply_warm_start", "ff_pd_observation_weights"]
+def actor_parameters(model: Any) -> list[th.nn.Parameter]:
+    """The parameters that shape the actor's action (PPO: its extractor, head and log std; SAC:
+    the actor network), not the critic's."""
+    policy = model.policy
+    if hasattr(policy, "actor"):
+        return list(policy.actor.parameters())
+    modules = [getattr(policy, "pi_features_extractor", None), getattr(policy, "action_net", None)]
+    params = [p for m in modules if m is not None for p in m.parameters()]
+    if getattr(policy, "log_std", None) is not None:
+        params.append(policy.log_std)
+    if getattr(policy, "share_features_extractor", False):
+        raise ValueError("critic_warmup needs share_features_extractor=False (a shared extractor is the critic's too)")
+    return params
+
+
+class CriticWarmup(BaseCallback):
+    """Freeze the actor until ``steps`` env steps have been taken (SB3 then skips its parameters:
+    they get no gradient), so only the critic learns at first."""
+
+    def __init__(self, steps: int) -> None:
+        super().__init__(0)
+        self.steps = int(steps)
+        self.frozen: list[th.nn.Parameter] = []
+
+    def _on_training_start(self) -> None:
+        if self.num_timesteps < self.steps:  # what is fixed anyway (an odd head's bias) stays fixed
+            self.frozen = [p for p in actor_parameters(self.model) if p.requires_grad]
+            for p in self.frozen:
+                p.requires_grad_(False)
+
+    def _on_step(self) -> bool:
+        if self.frozen and self.num_timesteps >= self.steps:
+            self._thaw()
+        return True
+
+    def _on_training_end(self) -> None:  # a run shorter than the warm-up leaves nothing frozen
+        self._thaw()
+
+    def _thaw(self) -> None:
+        for p in self.frozen:
+            p.requires_grad_(True)
+        self.frozen = []
+
+
+__all__ = ["WARM_STARTS", "CriticWarmup", "actor_parameters", "apply_warm_start", "ff_pd_observation_weights"]
