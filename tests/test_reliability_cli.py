@@ -183,6 +183,13 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _default_sigint() -> None:
+    # As a terminal's foreground job has it. A test run started in the background of a
+    # non-interactive shell ignores SIGINT, the child inherits that, and Python then installs no
+    # KeyboardInterrupt handler: the signal would not reach ahc-eval's own handling.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT])
 def test_killing_ahc_eval_leaves_no_worker(sig, tmp_path):
@@ -191,7 +198,8 @@ def test_killing_ahc_eval_leaves_no_worker(sig, tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "eval.cli", "suite", "--db", str(db), "--out", str(tmp_path / "o"),
                              "--policies", "pd,lqi,oracle", "--scenarios", "slight,moderate,rough,disturbance",
                              "--duration", "1000", "--jobs", "2", "--quiet", "--no-plots"], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=tmp_path)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=tmp_path,
+                            preexec_fn=_default_sigint)
     try:
         deadline = time.monotonic() + 120
         workers: list[int] = []
