@@ -46,7 +46,7 @@ from ahc_env.envs.sb3 import make_sb3_vec_env
 from ahc_env.metrics import WARMUP_S, score_window
 from ahc_env.sb3_zip import TRUST_FLAG
 from eval.metrics import run_metrics
-from eval.policies import as_policy
+from eval.policies import INTERFACE_KWARGS, as_policy
 from eval.runners import drive
 from train.checkpoint import apply_resume_hyperparams, checkpoint_timesteps, load_checkpoint
 from train.config import AHC_TRAIN_SECTION, ENV_ID, TrainConfig, load_hyperparams, parse_entry
@@ -54,9 +54,10 @@ from train.policies import baked_normalization, make_odd, normalizing_extractors
 from train.warm_start import CriticWarmup, apply_warm_start
 from train.wrappers import VEC_EQUIVALENTS
 
-#: Env arguments that define the agent's interface to the plant: the leaderboard must build
-#: the agent's env with them (every other argument is the scenario's).
-INTERFACE_KEYS = ("control_dt", "command_scale", "preview_steps", "preview_dt", "preview", "obs_history")
+#: Env arguments that define the agent's interface to the plant, as its card records them: the
+#: leaderboard's (:data:`eval.policies.INTERFACE_KWARGS`) but the reward's command penalty,
+#: which shapes training only (every other argument is the scenario's).
+INTERFACE_KEYS = tuple(k for k in INTERFACE_KWARGS if k != "command_penalty")
 #: Clip of the physical scaling, in scales: a 1 m payload error (10 scales of 0.1 m) reaches it.
 PHYSICAL_CLIP = 10.0
 #: Validation seas, name -> AHC-v0 condition: the paper's three seas and one of each hard condition the suite holds (a payload offset, high
