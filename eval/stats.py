@@ -210,9 +210,8 @@ def training_seed_rows(rank_rows: Sequence[dict[str, Any]], rows: Sequence[dict[
         if len(members) < 2:
             continue
         members = sorted(members, key=lambda r: r["composite_pct"])
-        matrices = [score_matrix(table.get(r["policy"], {}), scenarios) for r in members]
-        pooled = np.vstack([mat for mat in matrices if mat is not None]) if any(
-            mat is not None for mat in matrices) else None
+        matrices = [m for r in members if (m := score_matrix(table.get(r["policy"], {}), scenarios)) is not None]
+        pooled = np.vstack(matrices) if matrices else None
         row = {"agent": family, "training_seeds": len(members), "median_seed": members[(len(members) - 1) // 2]["policy"],
                "composite_min_pct": members[0]["composite_pct"],
                "composite_median_pct": float(np.median([r["composite_pct"] for r in members])),

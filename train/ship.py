@@ -67,9 +67,6 @@ def ship(src: str | Path, name: str, curve: str | Path | None = None, dest: Path
     with baked_normalization(model, normalizer):
         model.save(out)
     card["name"] = name
-    if card["training"].get("obs_scaling") == "physical":  # the scales as the policy holds them
-        extractor = normalizing_extractors(model.policy)[0]
-        card["training"].update(obs_scales=extractor.obs_scale.tolist(), obs_clip=float(extractor.obs_clip))
     card["training"]["sha256"] = file_sha256(out)
     if not in_place:
         card["training"]["shipped_from"] = src.name

@@ -165,11 +165,10 @@ def write_card(zip_path: Path, algo: str, name: str, stats: dict[str, Any] | Non
     then null and the statistics are kept in ``training.obs_stats`` for a resumed run).
     """
     interface = interface_kwargs(train_env_kwargs)
+    knowledge = interface_knowledge(interface)
     card = {
-        "name": name, "algo": algo, "env_id": ENV_ID, "env_kwargs": interface,
-        "knowledge": interface_knowledge(interface),
-        "preview_s": (interface["preview_steps"] * interface["preview_dt"]
-                      if interface_knowledge(interface) == "preview" else 0.0),
+        "name": name, "algo": algo, "env_id": ENV_ID, "env_kwargs": interface, "knowledge": knowledge,
+        "preview_s": interface["preview_steps"] * interface["preview_dt"] if knowledge == "preview" else 0.0,
         "obs_normalization": None if in_policy else stats,
         **({"normalization": IN_POLICY} if in_policy else {}),
         "training": {**training, "env_kwargs": train_env_kwargs, "sha256": file_sha256(zip_path),
@@ -197,9 +196,10 @@ def save_agent(model, env, path: str | os.PathLike[str], algo: str, train_env_kw
     path = Path(path).with_suffix(".zip")
     path.parent.mkdir(parents=True, exist_ok=True)
     stats = obs_stats(env)
-    with baked_normalization(model, ObsNormalizer.from_stats(stats)) as in_policy:
+    with baked_normalization(model, ObsNormalizer.from_stats(stats)) as baked:
         model.save(path)
-    in_policy = in_policy or training.get("obs_scaling") == "physical"
+    # Baked just now, or held all along (the physical scaling lives in the policy from the start).
+    in_policy = baked or any(not ex.is_identity() for ex in normalizing_extractors(model.policy))
     write_card(path, algo, path.stem, stats, train_env_kwargs, training, in_policy)
     return path
 
@@ -331,8 +331,9 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
         "python": platform.python_version(), "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, 1 torch thread",
         **{key: value for key, value in cfg.ahc.items() if value is not None},
     }
-    if cfg.ahc["obs_scaling"] == "physical":
-        training.update(obs_scales=physical_normalizer(cfg.env_kwargs).scale.tolist(), obs_clip=PHYSICAL_CLIP)
+    physical = physical_normalizer(cfg.env_kwargs) if cfg.ahc["obs_scaling"] == "physical" else None
+    if physical is not None:
+        training.update(obs_scales=physical.scale.tolist(), obs_clip=physical.clip)
     if resume is not None:
         model = load_checkpoint(cls, resume, env)
         apply_resume_hyperparams(model, cfg)
@@ -360,8 +361,8 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
     else:
         model = cls(cfg.policy, env, seed=seed, device="cpu", verbose=0, tensorboard_log=tensorboard,
                     **cfg.algo_kwargs)
-        if cfg.ahc["obs_scaling"] == "physical":
-            set_policy_normalization(model.policy, physical_normalizer(cfg.env_kwargs))
+        if physical is not None:
+            set_policy_normalization(model.policy, physical)
         if cfg.ahc["odd_policy"]:
             make_odd(model)
         if cfg.ahc["warm_start"]:

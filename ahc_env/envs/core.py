@@ -165,7 +165,7 @@ def _observe(i, x, k, u, signals, per_env, bounds, settings, obs, out):
     rope = x[i, 3] + signals[kk, i, _NOISE]
     values = (rope, x[i, 0], x[i, 1] / PRESSURE_SCALE_PA, x[i, 2] / per_env[i, 1],
               z, signals[kk, i, 1], signals[kk, i, 2], z + rope, setpoint, z + rope - setpoint)
-    m = 10  # N_MEASUREMENTS (a literal: numba needs the tuple's length fixed)
+    m = N_MEASUREMENTS  # a module constant: numba compiles it in
     newest = (int(settings[5]) - 1) * m
     for j in range(newest):  # the older frames move back by one
         obs[i, j] = obs[i, j + m]
