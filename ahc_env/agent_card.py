@@ -40,14 +40,17 @@ import numpy as np
 from ahc_env.policy import check_knowledge
 from ahc_env.sb3_zip import TRUST_FLAG, load_sb3_zip
 
-#: Algorithms an agent card may name (stable-baselines3 class names, lower case).
-ALGOS = ("ppo", "sac", "td3", "a2c", "ddpg")
+#: sb3-contrib's algorithms (lower case) and their classes: ``pip install sb3-contrib`` (which
+#: rl-baselines3-zoo brings); imported only when an agent of one is loaded or trained.
+CONTRIB_CLASSES = {"recurrentppo": "RecurrentPPO", "tqc": "TQC", "trpo": "TRPO", "crossq": "CrossQ", "ars": "ARS"}
+#: Algorithms an agent card may name (stable-baselines3 class names, lower case, then sb3-contrib's).
+ALGOS = ("ppo", "sac", "td3", "a2c", "ddpg", *CONTRIB_CLASSES)
 #: Below this variance a component counts as constant in training (see :class:`ObsNormalizer`).
 VAR_FLOOR = 1e-10
 #: The card's ``normalization`` value of an agent whose policy normalises its observations itself.
 IN_POLICY = "in-policy"
 #: Algorithms with a replay buffer: loaded for prediction with a one-slot buffer (not 300k).
-OFF_POLICY = ("sac", "td3", "ddpg")
+OFF_POLICY = ("sac", "td3", "ddpg", "tqc", "crossq")
 
 
 def agents_dir() -> Path:
@@ -81,12 +84,19 @@ def file_sha256(path: str | os.PathLike[str]) -> str:
 
 
 def algo_class(algo: str) -> Any:
-    """The stable-baselines3 class of ``algo`` (one of :data:`ALGOS`); ``ValueError`` otherwise."""
+    """The stable-baselines3 (or sb3-contrib) class of ``algo`` (one of :data:`ALGOS`);
+    ``ValueError`` otherwise, or when sb3-contrib is needed and not installed."""
     key = str(algo).lower()
     if key not in ALGOS:
         raise ValueError(f"unknown algorithm {algo!r}; valid: {', '.join(ALGOS)}")
     # Lazy: importing SB3 (and torch) takes seconds, and `ahc-eval list` or a baseline-only
     # suite must not pay for it.
+    if key in CONTRIB_CLASSES:
+        try:
+            import sb3_contrib
+        except ImportError:
+            raise ValueError(f"algorithm {algo!r} is sb3-contrib's: pip install sb3-contrib") from None
+        return getattr(sb3_contrib, CONTRIB_CLASSES[key])
     import stable_baselines3 as sb3
 
     return getattr(sb3, key.upper())

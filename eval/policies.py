@@ -139,9 +139,11 @@ def _from_controller(ctrl: Controller, spec: str, name: str | None = None, sha: 
                   control_dt=float(ctrl.control_dt), preview_s=float(getattr(ctrl, "preview_s", 0.0)), sha256=sha)
 
 
-#: The algorithms whose zips store a policy of each SB3 policy module (PPO and A2C share one).
-POLICY_MODULE_ALGOS = {"stable_baselines3.common.policies": ("ppo", "a2c"), "stable_baselines3.sac.policies": ("sac",),
-                       "stable_baselines3.td3.policies": ("td3", "ddpg")}
+#: The algorithms whose zips store a policy of each SB3 / sb3-contrib policy module (PPO, A2C and TRPO share one).
+POLICY_MODULE_ALGOS = {"stable_baselines3.common.policies": ("ppo", "a2c", "trpo"),
+                       "stable_baselines3.sac.policies": ("sac",), "stable_baselines3.td3.policies": ("td3", "ddpg"),
+                       "sb3_contrib.common.recurrent.policies": ("recurrentppo",), "sb3_contrib.tqc.policies": ("tqc",),
+                       "sb3_contrib.crossq.policies": ("crossq",), "sb3_contrib.ars.policies": ("ars",)}
 
 
 def zip_policy_module(path: str | os.PathLike[str]) -> str | None:

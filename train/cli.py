@@ -67,7 +67,7 @@ def check_args(args: argparse.Namespace) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     p = _OneLineParser(prog="ahc-train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--algo", required=True, help=f"algorithm: {', '.join(ALGOS)} (ppo and sac have shipped configs)")
+    p.add_argument("--algo", required=True, help=f"algorithm: {', '.join(ALGOS)} (ppo, sac and recurrentppo have shipped configs)")
     p.add_argument("--config", default=None, help="zoo-format YAML keyed by env id (default: train/hyperparams/ALGO.yml)")
     p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the config's n_timesteps)")
     p.add_argument("--seed", type=int, default=0, help="seed of the model, the training envs and torch (0)")

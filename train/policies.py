@@ -71,6 +71,8 @@ class SkipMlpExtractor(BaseFeaturesExtractor):
 
     def forward(self, observations: th.Tensor) -> th.Tensor:
         x = self.normalize(observations)
+        if not len(self.mlp):  # hidden=(): the normalised observation alone (an empty MLP is the identity)
+            return x
         return th.cat([x, self.mlp(x)], dim=1)
 
     def set_normalization(self, mean: Any, scale: Any, clip: float) -> None:
