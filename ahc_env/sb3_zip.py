@@ -169,10 +169,17 @@ def _class_name(text: str) -> str:
     return m.group(1).rsplit(".", 1)[-1] if m else ""
 
 
+#: The project's own policy classes (module, class name) a zip may name: imported by name, as the
+#: algorithms' policy aliases are, never unpickled.
+PROJECT_POLICY_CLASSES = (("train.recurrent_policies", "SkipLstmPolicy"),)
+
+
 def _policy_class(desc: dict[str, Any], algo_cls: type, where: str) -> type:
-    """The one class among ``algo_cls.policy_aliases`` that the description names."""
+    """The one class among ``algo_cls.policy_aliases`` (or :data:`PROJECT_POLICY_CLASSES`) that
+    the description names."""
     module = desc.get("__module__")
-    for cls in dict.fromkeys(getattr(algo_cls, "policy_aliases", {}).values()):
+    project = [getattr(importlib.import_module(mod), name) for mod, name in PROJECT_POLICY_CLASSES if mod == module]
+    for cls in dict.fromkeys([*getattr(algo_cls, "policy_aliases", {}).values(), *project]):
         if cls.__module__ != module:
             continue
         init = str(desc.get("__init__", ""))

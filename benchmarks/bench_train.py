@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from ahc_env.agent_card import agents_dir, algo_class
-from train.config import load_hyperparams
+from train.config import load_hyperparams, policy_argument
 from train.train import make_train_env
 
 
@@ -30,7 +30,7 @@ def training_steps_per_s(algo: str, steps: int, seed: int = 0) -> float:
     torch.set_num_threads(1)
     cfg = load_hyperparams(algo)
     env = make_train_env(cfg, cfg.n_envs, seed)
-    model = algo_class(algo)(cfg.policy, env, seed=seed, device="cpu", verbose=0, **cfg.algo_kwargs)
+    model = algo_class(algo)(policy_argument(cfg.policy), env, seed=seed, device="cpu", verbose=0, **cfg.algo_kwargs)
     warm = int(cfg.algo_kwargs.get("learning_starts", 0)) + 2 * cfg.n_envs * int(cfg.algo_kwargs.get("n_steps", 1))
 
     class Clock(BaseCallback):

@@ -143,7 +143,8 @@ def _from_controller(ctrl: Controller, spec: str, name: str | None = None, sha: 
 POLICY_MODULE_ALGOS = {"stable_baselines3.common.policies": ("ppo", "a2c", "trpo"),
                        "stable_baselines3.sac.policies": ("sac",), "stable_baselines3.td3.policies": ("td3", "ddpg"),
                        "sb3_contrib.common.recurrent.policies": ("recurrentppo",), "sb3_contrib.tqc.policies": ("tqc",),
-                       "sb3_contrib.crossq.policies": ("crossq",), "sb3_contrib.ars.policies": ("ars",)}
+                       "sb3_contrib.crossq.policies": ("crossq",), "sb3_contrib.ars.policies": ("ars",),
+                       "train.recurrent_policies": ("recurrentppo",)}
 
 
 def zip_policy_module(path: str | os.PathLike[str]) -> str | None:

@@ -15,6 +15,7 @@ from ahc_env.agent_card import ALGOS, CONTRIB_CLASSES, algo_class, load_agent
 from eval.policies import PREDICT_BATCH, resolve_policy
 from eval.runners import drive
 from eval.scenarios import eval_seed, get_scenario
+from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import AHCCore
 from ahc_env.envs.episode import draw_episode
 from train.config import HYPERPARAMS_DIR, read_yaml
@@ -46,11 +47,47 @@ def test_skip_extractor_features_match_their_declared_size(hidden):
     assert out.shape == (3, ex.features_dim) == (3, 7 + (hidden[-1] if hidden else 0))
 
 
+def _recurrent_model(config: str, env_kwargs: dict | None = None):
+    from train.config import load_hyperparams, policy_argument
+    from train.policies import set_policy_normalization
+    from train.train import make_train_env, physical_normalizer
+    from train.warm_start import apply_warm_start
+
+    cfg = load_hyperparams("recurrentppo", HYPERPARAMS_DIR / config)
+    cfg.env_kwargs = {**cfg.env_kwargs, **(env_kwargs or {})}
+    kwargs = {**cfg.algo_kwargs, "n_steps": 64, "batch_size": 64}
+    model = algo_class("recurrentppo")(policy_argument(cfg.policy), make_train_env(cfg, 1, 0), device="cpu", **kwargs)
+    set_policy_normalization(model.policy, physical_normalizer(cfg.env_kwargs))
+    if cfg.ahc["warm_start"]:
+        apply_warm_start(model, cfg.ahc["warm_start"], AHCConfig.from_kwargs(**cfg.env_kwargs))
+    return model, cfg
+
+
+def test_skip_lstm_policy_starts_as_ff_pd_through_the_env():
+    """The warm-started recurrent policy (the LSTM's part of its head at zero) scores as ``ff-pd``
+    through the baselines' own causal loop, as the warm-started PPO does."""
+    from baselines.ff_pd import FFPDController
+    from eval.harness import run
+
+    model, cfg = _recurrent_model("recurrentppo-warm.yml")
+    scenario = get_scenario("moderate")
+    agent = run(model, scenario, seed=0, scored_s=200.0, name="warm", agent_kwargs={"control_dt": 0.05},
+                knowledge="causal")
+    classical = run(FFPDController(), scenario, seed=0, scored_s=200.0)
+    a, b = agent.score.heave_compensation_pct, classical.score.heave_compensation_pct
+    assert b > 99.0 and a == pytest.approx(b, abs=0.05)
+    # the plain MlpLstmPolicy of recurrentppo.yml builds and acts in the box too
+    plain, _ = _recurrent_model("recurrentppo.yml")
+    action, state = plain.predict(np.zeros((1, 10), dtype=np.float32), episode_start=np.ones(1, dtype=bool))
+    assert action.shape == (1, 1) and np.all(np.abs(action) <= 1) and state[0].shape == (1, 1, 64)
+
+
 def test_recurrent_agent_trains_and_the_leaderboard_carries_its_state(tmp_path):
     from train.cli import main
 
-    cfg = read_yaml(HYPERPARAMS_DIR / "recurrentppo.yml")
+    cfg = read_yaml(HYPERPARAMS_DIR / "recurrentppo-warm.yml")
     cfg["AHC-v0"].update(n_envs=2, n_steps=64, batch_size=64, n_epochs=1)
+    cfg["ahc-train"]["critic_warmup"] = 0  # the actor (and its LSTM) moves within the short run
     conf = tmp_path / "recurrentppo.yml"
     conf.write_text(yaml.safe_dump(cfg))
     rc = main(["--algo", "recurrentppo", "--config", str(conf), "--timesteps", "128", "--out", str(tmp_path),
@@ -60,6 +97,8 @@ def test_recurrent_agent_trains_and_the_leaderboard_carries_its_state(tmp_path):
     card = json.loads(zip_path.with_suffix(".json").read_text())
     assert card["algo"] == "recurrentppo" and card["normalization"] == "in-policy"
 
+    assert card["training"]["warm_start"] == "ff-pd"
+    # The project's SkipLstmPolicy loads without --trust-agent (imported by name, not unpickled).
     # The leaderboard's runner against a hand loop that carries the LSTM state itself: the same
     # commands, bit for bit (a runner that dropped the state would reset the LSTM every step).
     policy = resolve_policy(str(zip_path))

@@ -207,6 +207,20 @@ def parse_ahc_section(section: Any, source: str) -> dict[str, Any]:
     return out
 
 
+def policy_argument(name: str) -> Any:
+    """What SB3's ``policy`` argument gets for the config's ``policy``: the algorithm's own alias
+    (``MlpPolicy``, ``MlpLstmPolicy``) as it is, or one of the project's policy classes by name
+    (:data:`ahc_env.sb3_zip.PROJECT_POLICY_CLASSES`, e.g. ``SkipLstmPolicy``), imported."""
+    import importlib
+
+    from ahc_env.sb3_zip import PROJECT_POLICY_CLASSES
+
+    for module, cls in PROJECT_POLICY_CLASSES:
+        if name in (cls, f"{module}.{cls}"):
+            return getattr(importlib.import_module(module), cls)
+    return name
+
+
 def parse_entry(algo: str, entry: dict[str, Any], source: str, ahc: dict[str, Any] | None = None) -> TrainConfig:
     """Validate and parse one env's hyperparameters for ``algo`` (``ahc``: the file's
     :data:`AHC_TRAIN_SECTION`)."""

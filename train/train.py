@@ -49,7 +49,7 @@ from eval.metrics import run_metrics
 from eval.policies import INTERFACE_KWARGS, as_policy
 from eval.runners import drive
 from train.checkpoint import apply_resume_hyperparams, checkpoint_timesteps, load_checkpoint
-from train.config import AHC_TRAIN_SECTION, ENV_ID, TrainConfig, load_hyperparams, parse_entry
+from train.config import AHC_TRAIN_SECTION, ENV_ID, TrainConfig, load_hyperparams, parse_entry, policy_argument
 from train.policies import baked_normalization, make_odd, normalizing_extractors, set_policy_normalization
 from train.warm_start import CriticWarmup, apply_warm_start
 from train.wrappers import VEC_EQUIVALENTS
@@ -359,7 +359,7 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
         remaining = max(total - model.num_timesteps, 0)
         reset = False
     else:
-        model = cls(cfg.policy, env, seed=seed, device="cpu", verbose=0, tensorboard_log=tensorboard,
+        model = cls(policy_argument(cfg.policy), env, seed=seed, device="cpu", verbose=0, tensorboard_log=tensorboard,
                     **cfg.algo_kwargs)
         if physical is not None:
             set_policy_normalization(model.policy, physical)

@@ -88,12 +88,13 @@ def apply_warm_start(model: Any, kind: str, config: AHCConfig) -> None:
 
 
 def actor_parameters(model: Any) -> list[th.nn.Parameter]:
-    """The parameters that shape the actor's action (PPO: its extractor, head and log std; SAC:
-    the actor network), not the critic's."""
+    """The parameters that shape the actor's action (PPO: its extractor, head and log std, and a
+    recurrent policy's actor LSTM; SAC: the actor network), not the critic's."""
     policy = model.policy
     if hasattr(policy, "actor"):
         return list(policy.actor.parameters())
-    modules = [getattr(policy, "pi_features_extractor", None), getattr(policy, "action_net", None)]
+    modules = [getattr(policy, "pi_features_extractor", None), getattr(policy, "lstm_actor", None),
+               getattr(policy, "action_net", None)]
     params = [p for m in modules if m is not None for p in m.parameters()]
     if getattr(policy, "log_std", None) is not None:
         params.append(policy.log_std)
