@@ -158,6 +158,10 @@ def _rebuild(key: str, item: dict[str, Any], data: dict[str, Any], algo_cls: typ
         return _schedule(kind, desc)
     if key == "train_freq":
         return 1  # SB3 rebuilds TrainFreq(1, "step"): it only paces training
+    if key == "target_entropy":
+        # A numpy scalar in TQC's zips ("auto" would read the env, absent at load). The entropy
+        # target only steers training, and training resumes load with trust (the stored value).
+        return -1.0
     # _last_obs, _last_episode_starts, _last_original_obs, rollout/replay_buffer_class,
     # action_noise and whatever else SB3 pickles: training state that predict does not read (a
     # model that did need one fails to build, which _load reports in one line)

@@ -125,3 +125,24 @@ def test_recurrent_agent_trains_and_the_leaderboard_carries_its_state(tmp_path):
     runner = history.command[:: config.n_sub][: config.n_steps]
     np.testing.assert_array_equal(runner, np.array(commands))
     assert not np.allclose(np.array(commands), np.array(stateless))  # the state matters
+
+
+@pytest.mark.parametrize("algo,entry", [
+    ("tqc", {"policy": "MlpPolicy", "n_envs": 1, "learning_starts": 32, "batch_size": 16, "buffer_size": 1000,
+             "policy_kwargs": "dict(net_arch=[16, 16], n_critics=2, n_quantiles=5)"}),
+    ("trpo", {"policy": "MlpPolicy", "n_envs": 1, "n_steps": 64, "batch_size": 32,
+              "policy_kwargs": "dict(net_arch=dict(pi=[16], vf=[16]))"}),
+])
+def test_other_contrib_agents_train_and_score(algo, entry, tmp_path):
+    from eval.harness import run
+    from train.cli import main
+
+    conf = tmp_path / f"{algo}.yml"
+    conf.write_text(yaml.safe_dump({"AHC-v0": {"n_timesteps": 96, "env_kwargs": {"episode_s": 20.0}, **entry}}))
+    rc = main(["--algo", algo, "--config", str(conf), "--out", str(tmp_path), "--eval-seeds", "1",
+               "--eval-scored-s", "5", "--quiet"])
+    assert rc == 0
+    policy = resolve_policy(str(tmp_path / f"{algo}.zip"))  # no --trust-agent: nothing unpickled
+    assert policy.knowledge == "causal"
+    record = run(policy.obj, get_scenario("moderate"), seed=0, scored_s=5.0, name=algo, knowledge="causal")
+    assert np.isfinite(record.score.heave_compensation_pct)
