@@ -127,6 +127,7 @@ def test_recurrent_agent_trains_and_the_leaderboard_carries_its_state(tmp_path):
     assert not np.allclose(np.array(commands), np.array(stateless))  # the state matters
 
 
+@pytest.mark.slow  # about 16 s for both; the recurrent test above covers the shared path by default
 @pytest.mark.parametrize("algo,entry", [
     ("tqc", {"policy": "MlpPolicy", "n_envs": 1, "learning_starts": 32, "batch_size": 16, "buffer_size": 1000,
              "policy_kwargs": "dict(net_arch=[16, 16], n_critics=2, n_quantiles=5)"}),
