@@ -173,16 +173,23 @@ def _class_name(text: str) -> str:
     return m.group(1).rsplit(".", 1)[-1] if m else ""
 
 
-#: The project's own policy classes (module, class name) a zip may name: imported by name, as the
-#: algorithms' policy aliases are, never unpickled.
-PROJECT_POLICY_CLASSES = (("train.recurrent_policies", "SkipLstmPolicy"),)
+#: The project's own policy classes a zip or a config may name, ``(module, class name, algorithm)``:
+#: imported by name, as the algorithms' policy aliases are, never unpickled.
+PROJECT_POLICY_CLASSES = (("train.recurrent_policies", "SkipLstmPolicy", "recurrentppo"),)
+
+
+def project_policy_classes(name: str | None = None, module: str | None = None) -> list[type]:
+    """The classes of :data:`PROJECT_POLICY_CLASSES` called ``name`` (bare or ``module.Name``)
+    or defined in ``module``, imported; only a matching entry's module is imported."""
+    return [getattr(importlib.import_module(mod), cls) for mod, cls, _ in PROJECT_POLICY_CLASSES
+            if (name is not None and name in (cls, f"{mod}.{cls}")) or (module is not None and module == mod)]
 
 
 def _policy_class(desc: dict[str, Any], algo_cls: type, where: str) -> type:
     """The one class among ``algo_cls.policy_aliases`` (or :data:`PROJECT_POLICY_CLASSES`) that
     the description names."""
     module = desc.get("__module__")
-    project = [getattr(importlib.import_module(mod), name) for mod, name in PROJECT_POLICY_CLASSES if mod == module]
+    project = project_policy_classes(module=module) if isinstance(module, str) else []
     for cls in dict.fromkeys([*getattr(algo_cls, "policy_aliases", {}).values(), *project]):
         if cls.__module__ != module:
             continue

@@ -43,7 +43,7 @@ from ahc_env.agent_card import (ALGOS, Agent, check_obs_stats, check_spaces, fil
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import N_MEASUREMENTS, observation_bounds
 from ahc_env.policy import check_knowledge
-from ahc_env.sb3_zip import read_sb3_data
+from ahc_env.sb3_zip import PROJECT_POLICY_CLASSES, read_sb3_data
 from baselines.base import Controller
 
 #: Env arguments that belong to a policy's interface (what it observes and how it acts); the
@@ -144,7 +144,7 @@ POLICY_MODULE_ALGOS = {"stable_baselines3.common.policies": ("ppo", "a2c", "trpo
                        "stable_baselines3.sac.policies": ("sac",), "stable_baselines3.td3.policies": ("td3", "ddpg"),
                        "sb3_contrib.common.recurrent.policies": ("recurrentppo",), "sb3_contrib.tqc.policies": ("tqc",),
                        "sb3_contrib.crossq.policies": ("crossq",), "sb3_contrib.ars.policies": ("ars",),
-                       "train.recurrent_policies": ("recurrentppo",)}
+                       **{module: (algo,) for module, _, algo in PROJECT_POLICY_CLASSES}}
 
 
 def zip_policy_module(path: str | os.PathLike[str]) -> str | None:

@@ -210,15 +210,11 @@ def parse_ahc_section(section: Any, source: str) -> dict[str, Any]:
 def policy_argument(name: str) -> Any:
     """What SB3's ``policy`` argument gets for the config's ``policy``: the algorithm's own alias
     (``MlpPolicy``, ``MlpLstmPolicy``) as it is, or one of the project's policy classes by name
-    (:data:`ahc_env.sb3_zip.PROJECT_POLICY_CLASSES`, e.g. ``SkipLstmPolicy``), imported."""
-    import importlib
+    (:func:`ahc_env.sb3_zip.project_policy_classes`, e.g. ``SkipLstmPolicy``), imported."""
+    from ahc_env.sb3_zip import project_policy_classes
 
-    from ahc_env.sb3_zip import PROJECT_POLICY_CLASSES
-
-    for module, cls in PROJECT_POLICY_CLASSES:
-        if name in (cls, f"{module}.{cls}"):
-            return getattr(importlib.import_module(module), cls)
-    return name
+    found = project_policy_classes(name=name)
+    return found[0] if found else name
 
 
 def parse_entry(algo: str, entry: dict[str, Any], source: str, ahc: dict[str, Any] | None = None) -> TrainConfig:
