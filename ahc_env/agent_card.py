@@ -226,6 +226,20 @@ class Agent(NormalizingPredictor):
     def preview_s(self) -> float:
         return float(self.env_kwargs.get("preview_steps", 0)) * float(self.env_kwargs.get("preview_dt", 0.5))
 
+    @property
+    def residual(self) -> dict[str, Any] | None:
+        """The card's ``residual`` (``{"base": controller, "scale": fraction}``): the network is a
+        correction on that causal controller's command, not a policy alone."""
+        return self.card.get("residual")
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        if self.residual:
+            raise ValueError(f"agent {self.name!r} is a correction on {self.residual.get('base')!r}, not a policy "
+                             "alone; load it with eval.policies.resolve_policy (or ahc-eval), which adds the "
+                             "controller's command")
+        return super().predict(observation, state, episode_start, deterministic)
+
 
 
 def read_card(path: str | os.PathLike[str]) -> dict[str, Any]:

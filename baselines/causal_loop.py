@@ -20,6 +20,8 @@ One loop, one plant kernel (:func:`ahc_env.plant.step_inplace_nb`, 1 ms); every 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numba
 import numpy as np
 
@@ -57,6 +59,89 @@ def preview_on_lags(ar_coef, Kf, kw, unit, fc, work):
         kw[i] = acc
 
 
+#: Layout of a causal controller's scalar state (``est``): the odometer reading at the last
+#: update, the rope-length estimate, the predictor's sample count, whether it is fitted, its
+#: number of fits, and the last command.
+EST_ODO_LAST, EST_ZW_HAT, EST_COUNT, EST_FITTED, EST_FITS, EST_U = range(6)
+EST_SIZE = 6
+
+
+@numba.njit(cache=True)
+def causal_update(law, s, z, v, a, swash, pressure, speed, ym, odo, est,
+                  ar_coef, lags, ring, scratch, fc, work, kw, unit, xh, g, h, U, lam, active, qp_work,
+                  n_fit, refit_every, u_limit, ff, kf_gain, K, Kf, Fx, Fr, r_w, J, G, Gt, h0, hx):
+    """One control update of a causal controller (steps 1-3 of the module docstring); returns the
+    command, clipped to ``u_limit``.
+
+    What it reads is what the controller measures at this instant: the setpoint ``s``, the MRU's
+    net heave ``z`` with its velocity ``v`` and acceleration ``a``, the swash angle, the pressure
+    (Pa) and the rope speed (m/s), the encoder's rope length ``ym`` (m) and the odometer ``odo``
+    (the rope speed integrated since the start, m). ``est`` (:data:`EST_SIZE`) and the predictor
+    and QP buffers are its state, updated in place; the rest are the law's constants (see
+    :func:`causal_loop`).
+    """
+    p = ar_coef.shape[0]
+    u = est[EST_U]
+    count = int(est[EST_COUNT])
+    fitted = est[EST_FITTED] > 0.0
+    # 1. predictor
+    ar_update_nb(ar_coef, lags, ring, count, z)
+    count += 1
+    if law != LAW_FF_PD:
+        if count == n_fit or (fitted and refit_every > 0 and (count - n_fit) % refit_every == 0):
+            ar_refit_nb(ar_coef, ring, count, p, scratch)
+            fitted = True
+            est[EST_FITS] += 1.0
+            if law == LAW_LQG:
+                preview_on_lags(ar_coef, Kf, kw, unit, fc, work)
+    est[EST_COUNT] = count
+    est[EST_FITTED] = 1.0 if fitted else 0.0
+    # 2. rope-length Kalman filter: the odometer (rope speed integrated at the plant step)
+    # drives the prediction, the noisy encoder corrects it
+    zw_pred = est[EST_ZW_HAT] + (odo - est[EST_ODO_LAST])
+    est[EST_ODO_LAST] = odo
+    zw_hat = zw_pred + kf_gain * (ym - zw_pred)
+    est[EST_ZW_HAT] = zw_hat
+    xh[0] = swash
+    xh[1] = pressure
+    xh[2] = speed
+    xh[3] = zw_hat
+    # 3. the law
+    if law == LAW_FF_PD or not fitted:
+        if law == LAW_FF_PD:
+            u = ff_pd_law(v, a, z + ym - s, v + speed, ff)
+        else:
+            u = ff_pd_law(v, a, z + zw_hat - s, v + speed, ff)
+    elif law == LAW_LQG:
+        # state with the rope measured from the setpoint (steady state: zw = s)
+        u = -(K[0] * xh[0] + K[1] * xh[1] + K[2] * xh[2] + K[3] * (xh[3] - s))
+        for j in range(p):
+            u -= kw[j] * lags[j]
+    else:
+        ar_forecast_nb(ar_coef, lags, fc, work)
+        nc = J.shape[0]
+        m = G.shape[0]
+        n_p = Fr.shape[1]
+        for i in range(nc):
+            acc = 0.0
+            for c in range(4):
+                acc += Fx[i, c] * xh[c]
+            for j in range(n_p):
+                acc -= Fr[i, j] * (s - fc[j])
+            g[i] = acc
+        g[0] -= r_w * u
+        for i in range(m):
+            h[i] = h0[i] + hx[i] * xh[0]
+        st, na, it = solve_qp_nb(J, G, Gt, h, g, U, lam, active, qp_work, 50 * m)
+        if st == 0:
+            u = U[0]
+        else:
+            u = xh[0]  # no certified solution: hold the swash where it is
+    u = min(max(u, -u_limit), u_limit)
+    est[EST_U] = u
+    return u
+
+
 @numba.njit(cache=True)
 def causal_loop(law, steps_per, ref, setpoint, noise, dist, plant_coef, u_limit, ff,
                 n_fit, refit_every, ar_coef, ring, horizon,
@@ -74,18 +159,14 @@ def causal_loop(law, steps_per, ref, setpoint, noise, dist, plant_coef, u_limit,
     p = ar_coef.shape[0]
     x = np.zeros(4)
     xh = np.zeros(4)
+    est = np.zeros(EST_SIZE)
     odo = 0.0
-    odo_last = 0.0
-    zw_hat = 0.0
     lags = np.zeros(p)
     fc = np.zeros(max(horizon, 1))
     work = np.zeros(p)
     scratch = np.zeros(ring.shape[0])
     kw = np.zeros(p)
     unit = np.zeros(p)
-    count = 0
-    fitted = False
-    fits = 0
     nc = J.shape[0]
     m = G.shape[0]
     g = np.zeros(nc)
@@ -97,59 +178,9 @@ def causal_loop(law, steps_per, ref, setpoint, noise, dist, plant_coef, u_limit,
         if k % steps_per == 0:
             t0 = monotonic_ns()
             s = setpoint[k]
-            z = -(ref[0, k] - s)
-            v = -ref[1, k]
-            a = -ref[2, k]
-            ym = x[3] + noise[k]
-            # 1. predictor
-            ar_update_nb(ar_coef, lags, ring, count, z)
-            count += 1
-            if law != LAW_FF_PD:
-                if count == n_fit or (fitted and refit_every > 0 and (count - n_fit) % refit_every == 0):
-                    ar_refit_nb(ar_coef, ring, count, p, scratch)
-                    fitted = True
-                    fits += 1
-                    if law == LAW_LQG:
-                        preview_on_lags(ar_coef, Kf, kw, unit, fc, work)
-            # 2. rope-length Kalman filter: the odometer (rope speed integrated at the plant step)
-            # drives the prediction, the noisy encoder corrects it
-            zw_pred = zw_hat + (odo - odo_last)
-            odo_last = odo
-            zw_hat = zw_pred + kf_gain * (ym - zw_pred)
-            xh[0] = x[0]
-            xh[1] = x[1]
-            xh[2] = x[2]
-            xh[3] = zw_hat
-            # 3. the law
-            if law == LAW_FF_PD or not fitted:
-                if law == LAW_FF_PD:
-                    u = ff_pd_law(v, a, z + ym - s, v + x[2], ff)
-                else:
-                    u = ff_pd_law(v, a, z + zw_hat - s, v + x[2], ff)
-            elif law == LAW_LQG:
-                # state with the rope measured from the setpoint (steady state: zw = s)
-                u = -(K[0] * xh[0] + K[1] * xh[1] + K[2] * xh[2] + K[3] * (xh[3] - s))
-                for j in range(p):
-                    u -= kw[j] * lags[j]
-            else:
-                ar_forecast_nb(ar_coef, lags, fc, work)
-                n_p = Fr.shape[1]
-                for i in range(nc):
-                    acc = 0.0
-                    for c in range(4):
-                        acc += Fx[i, c] * xh[c]
-                    for j in range(n_p):
-                        acc -= Fr[i, j] * (s - fc[j])
-                    g[i] = acc
-                g[0] -= r_w * u
-                for i in range(m):
-                    h[i] = h0[i] + hx[i] * xh[0]
-                st, na, it = solve_qp_nb(J, G, Gt, h, g, U, lam, active, qp_work, 50 * m)
-                if st == 0:
-                    u = U[0]
-                else:
-                    u = xh[0]  # no certified solution: hold the swash where it is
-            u = min(max(u, -u_limit), u_limit)
+            u = causal_update(law, s, -(ref[0, k] - s), -ref[1, k], -ref[2, k], x[0], x[1], x[2], x[3] + noise[k],
+                              odo, est, ar_coef, lags, ring, scratch, fc, work, kw, unit, xh, g, h, U, lam, active,
+                              qp_work, n_fit, refit_every, u_limit, ff, kf_gain, K, Kf, Fx, Fr, r_w, J, G, Gt, h0, hx)
             solve_ns[k_ctl] = monotonic_ns() - t0
             k_ctl += 1
         command[k] = u
@@ -161,7 +192,7 @@ def causal_loop(law, steps_per, ref, setpoint, noise, dist, plant_coef, u_limit,
     command[n] = command[n - 1] if n > 0 else 0.0
     swash[n] = x[0]
     rope[n] = x[3]
-    return fits
+    return int(est[EST_FITS])
 
 
 def empty_mpc_args() -> tuple:
@@ -180,28 +211,58 @@ def check_finite_inputs(inputs) -> None:
                              "measurements")
 
 
-def run_causal(law: int, ff: np.ndarray, inputs: LoopInputs, control_dt: float, command_limit: float,
-               n_fit: int = 1 << 62, refit_every: int = 0, order: int = 1, window: int = 1, horizon: int = 1,
-               kalman: float | None = None, lq: tuple | None = None, mpc: tuple | None = None) -> LoopHistory:
-    """Run :func:`baselines.causal_loop.causal_loop` with the given law on ``inputs``.
+@dataclass(frozen=True, eq=False)
+class CausalLaw:
+    """Everything :func:`causal_update` needs besides the measurements: one causal controller.
+
+    ``law`` is :data:`LAW_FF_PD`, :data:`LAW_LQG` or :data:`LAW_MPC`; ``ff`` the ``ff-pd`` gains
+    (the law before the predictor is fitted); ``control_dt`` s and ``command_limit`` (swash
+    command units). The predictor fits after ``n_fit`` samples and refits every ``refit_every``
+    (0: never) on the last ``window``, AR ``order``, forecasting ``horizon`` steps. ``kalman``:
+    the rope-length filter gain (0: the encoder alone); ``lq``: ``(K, Kf)``; ``mpc``: the condensed
+    QP's ``(Fx, Fr, r_w, J, G, Gt, h0, hx)`` (see :mod:`baselines.mpc`).
+    """
+
+    law: int
+    ff: np.ndarray
+    control_dt: float
+    command_limit: float
+    n_fit: int = 1 << 62
+    refit_every: int = 0
+    order: int = 1
+    window: int = 1
+    horizon: int = 1
+    kalman: float = 0.0
+    lq: tuple | None = None
+    mpc: tuple | None = None
+
+    def constants(self) -> tuple:
+        """The trailing arguments of :func:`causal_update`, from ``n_fit`` on."""
+        K, Kf = self.lq if self.lq is not None else (np.zeros(4), np.zeros(max(self.horizon, 1)))
+        mpc = self.mpc if self.mpc is not None else empty_mpc_args()
+        return (int(self.n_fit), int(self.refit_every), float(self.command_limit),
+                np.ascontiguousarray(self.ff, dtype=float), float(self.kalman), np.ascontiguousarray(K),
+                np.ascontiguousarray(Kf), *mpc)
+
+
+def run_causal(law: CausalLaw, inputs: LoopInputs) -> LoopHistory:
+    """Run :func:`baselines.causal_loop.causal_loop` with ``law`` on ``inputs``.
 
     ``inputs.plant`` is used only to simulate the winch (the plant kernel's coefficients).
     """
-    steps_per = inputs.steps_per(control_dt)
+    check_finite_inputs(inputs)
+    steps_per = inputs.steps_per(law.control_dt)
     n = inputs.n_steps
     rope, command, swash = np.empty(n + 1), np.empty(n + 1), np.empty(n + 1)
     solve_ns = np.zeros((n + steps_per - 1) // steps_per + 1, dtype=np.int64)
     plant_coef = simulated_plant(inputs).coef
-    kf_gain = float(kalman) if kalman is not None else 0.0
-    K, Kf = lq if lq is not None else (np.zeros(4), np.zeros(max(horizon, 1)))
-    mpc_args = mpc if mpc is not None else empty_mpc_args()
-    fits = causal_loop(law, steps_per, np.ascontiguousarray(inputs.measured_reference), inputs.setpoint, inputs.noise,
-                       inputs.disturbance, plant_coef, float(command_limit), np.ascontiguousarray(ff, dtype=float),
-                       int(n_fit), int(refit_every), np.zeros(order), np.zeros(window), int(horizon),
-                       float(inputs.dt_s), kf_gain,
-                       np.ascontiguousarray(K), np.ascontiguousarray(Kf), *mpc_args, command, swash, rope, solve_ns)
+    n_fit, refit_every, u_limit, ff, kf_gain, K, Kf, *mpc_args = law.constants()
+    fits = causal_loop(law.law, steps_per, np.ascontiguousarray(inputs.measured_reference), inputs.setpoint,
+                       inputs.noise, inputs.disturbance, plant_coef, u_limit, ff, n_fit, refit_every,
+                       np.zeros(law.order), np.zeros(law.window), int(law.horizon), float(inputs.dt_s), kf_gain,
+                       K, Kf, *mpc_args, command, swash, rope, solve_ns)
     return LoopHistory(inputs.t_s, inputs.z_winch, rope, command, swash,
                        {"control_time_s": solve_ns * 1e-9, "ar_fits": np.array([fits])})
 
 
-__all__ = ["LAW_FF_PD", "LAW_LQG", "LAW_MPC", "causal_loop", "ff_pd_law", "empty_mpc_args", "check_finite_inputs", "run_causal"]
+__all__ = ["LAW_FF_PD", "LAW_LQG", "LAW_MPC", "EST_SIZE", "CausalLaw", "causal_update", "causal_loop", "ff_pd_law", "empty_mpc_args", "check_finite_inputs", "run_causal"]

@@ -26,7 +26,7 @@ import numpy as np
 
 from ahc_env.plant import WinchParams
 from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
-from baselines.causal_loop import LAW_FF_PD, check_finite_inputs, run_causal
+from baselines.causal_loop import LAW_FF_PD, CausalLaw, run_causal
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,10 @@ class FFPDController(Controller):
         self.control_dt = config.control_dt
         self.gains = ff_pd_gains(config, self.nominal)
 
+    def causal_law(self) -> CausalLaw:
+        """The law as :func:`baselines.causal_loop.causal_update` runs it."""
+        return CausalLaw(LAW_FF_PD, self.gains, self.config.control_dt, self.config.command_limit)
+
     def run(self, inputs: LoopInputs) -> LoopHistory:
-        check_finite_inputs(inputs)
-        return run_causal(LAW_FF_PD, self.gains, inputs, self.config.control_dt, self.config.command_limit)
+        return run_causal(self.causal_law(), inputs)
 

@@ -35,7 +35,7 @@ import scipy.linalg
 
 from ahc_env.plant import WinchParams, discretize
 from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
-from baselines.causal_loop import LAW_LQG, check_finite_inputs, run_causal
+from baselines.causal_loop import LAW_LQG, CausalLaw, run_causal
 from baselines.ff_pd import FFPDConfig, ff_pd_gains
 
 #: Pressure scale of the design coordinates, Pa.
@@ -149,8 +149,11 @@ class LQGController(Controller):
         return dict(n_fit=c.samples(c.fit_s), refit_every=c.samples(c.refit_s), order=c.order,
                     window=c.samples(c.window_s), horizon=horizon)
 
-    def run(self, inputs: LoopInputs) -> LoopHistory:
-        check_finite_inputs(inputs)
+    def causal_law(self) -> CausalLaw:
+        """The law as :func:`baselines.causal_loop.causal_update` runs it."""
         c = self.config
-        return run_causal(LAW_LQG, self.ff, inputs, c.control_dt, c.command_limit,
-                          kalman=self.kf_gain, lq=(self.K, self.Kf), **self.predictor_args(c.preview_steps))
+        return CausalLaw(LAW_LQG, self.ff, c.control_dt, c.command_limit, kalman=self.kf_gain, lq=(self.K, self.Kf),
+                         **self.predictor_args(c.preview_steps))
+
+    def run(self, inputs: LoopInputs) -> LoopHistory:
+        return run_causal(self.causal_law(), inputs)

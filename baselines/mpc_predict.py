@@ -20,7 +20,7 @@ from dataclasses import replace
 
 from ahc_env.plant import WinchParams
 from baselines.base import Controller, LoopHistory, LoopInputs
-from baselines.causal_loop import LAW_MPC, check_finite_inputs, run_causal
+from baselines.causal_loop import LAW_MPC, CausalLaw, run_causal
 from baselines.ff_pd import FFPDConfig, ff_pd_gains
 from baselines.lqg import LQGConfig, kalman_gain
 from baselines.mpc_qp import TUNED, MPCConfig, condense
@@ -57,11 +57,14 @@ class MPCPredictController(Controller):
         self.kf_gain = kalman_gain(estimator)
         self.ff = ff_pd_gains(FFPDConfig(control_dt=config.Ts), self.nominal)
 
+    def causal_law(self) -> CausalLaw:
+        """The law as :func:`baselines.causal_loop.causal_update` runs it."""
+        c, e, qp = self.config, self.estimator, self.qp
+        return CausalLaw(LAW_MPC, self.ff, c.Ts, c.command_limit, n_fit=e.samples(e.fit_s),
+                         refit_every=e.samples(e.refit_s), order=e.order, window=e.samples(e.window_s),
+                         horizon=c.Np, kalman=self.kf_gain,
+                         mpc=(qp.Fx, qp.Fr, qp.r_weight, qp.J, qp.G, qp.Gt, qp.h0, qp.hx))
+
     def run(self, inputs: LoopInputs) -> LoopHistory:
         """Closed loop over ``inputs``; ``extra["control_time_s"]``: compute time per update."""
-        check_finite_inputs(inputs)
-        c, e, qp = self.config, self.estimator, self.qp
-        mpc = (qp.Fx, qp.Fr, qp.r_weight, qp.J, qp.G, qp.Gt, qp.h0, qp.hx)
-        return run_causal(LAW_MPC, self.ff, inputs, c.Ts, c.command_limit, n_fit=e.samples(e.fit_s),
-                          refit_every=e.samples(e.refit_s), order=e.order, window=e.samples(e.window_s),
-                          horizon=c.Np, kalman=self.kf_gain, mpc=mpc)
+        return run_causal(self.causal_law(), inputs)

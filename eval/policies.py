@@ -30,7 +30,7 @@ import hashlib
 import importlib
 import inspect
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -38,13 +38,14 @@ import numpy as np
 from gymnasium import spaces
 
 import baselines
-from ahc_env.agent_card import (ALGOS, Agent, check_obs_stats, check_spaces, file_sha256, load_agent, read_card,
-                                shipped_agents)
+from ahc_env.agent_card import (ALGOS, Agent, NormalizedModel, check_obs_stats, check_spaces, file_sha256,
+                                load_agent, read_card, shipped_agents)
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import N_MEASUREMENTS, observation_bounds
 from ahc_env.policy import check_knowledge
 from ahc_env.sb3_zip import PROJECT_POLICY_CLASSES, read_sb3_data
 from baselines.base import Controller
+from baselines.observation_stepper import ResidualPolicy, check_residual
 
 #: Env arguments that belong to a policy's interface (what it observes and how it acts); the
 #: scenario sets everything else (sea, winch, noise, disturbance, setpoint).
@@ -210,7 +211,12 @@ def _load_agent(spec: str, trust: bool = False) -> PolicyEntry:
         raise
     except Exception as exc:  # a damaged zip fails deep inside SB3/torch: one line naming it
         raise ValueError(f"policy {text!r}: cannot load the agent ({type(exc).__name__}: {exc})") from None
-    return as_policy(agent, text)
+    entry = as_policy(agent, text)
+    if agent.residual:
+        base, scale = check_residual(agent.residual, f"agent card {agent.path.with_suffix('.json')}")
+        network = NormalizedModel(agent.model, agent.normalizer, agent.name, agent.env_kwargs, agent.knowledge)
+        entry = replace(entry, obj=ResidualPolicy(network, base, scale, agent.env_kwargs, agent.name))
+    return entry
 
 
 def _source_sha(obj: Any) -> str | None:

@@ -41,14 +41,19 @@ AHC_TRAIN_KEYS = {
     # "physical": the policy divides each input by its physical scale (ahc_env.envs.core.OBS_SCALES),
     # a fixed normaliser held in the policy, instead of VecNormalize's running statistics.
     "obs_scaling": (None, "physical"),
-    # "ff-pd": the actor's linear head starts as the ff-pd law (train/warm_start.py).
-    "warm_start": (None, "ff-pd"),
+    # "ff-pd": the actor's linear head starts as the ff-pd law (train/warm_start.py); "zero": at
+    # zero (a residual agent then starts as its base controller).
+    "warm_start": (None, "ff-pd", "zero"),
     # true: the actor's head has no bias (fixed at zero) and its extractor none either
     # (features_extractor_kwargs bias=False): the action is an odd function of the inputs.
     "odd_policy": (None, False, True),
     # env steps during which only the critic learns (the actor frozen): a warm-started actor
     # is not moved by the advantages of an untrained value function. An int >= 0.
     "critic_warmup": int,
+    # {base: NAME, scale: FRACTION}: a residual agent; the env applies the causal controller NAME
+    # (ff-pd, lqg or mpc-predict, stepped from the observation) plus FRACTION times the agent's
+    # action (baselines/observation_stepper.py, train/wrappers.py::ResidualVecEnv).
+    "residual": dict,
 }
 #: Arguments of the algorithm that ahc-train sets itself.
 RESERVED = ("env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_model")
@@ -200,6 +205,11 @@ def parse_ahc_section(section: Any, source: str) -> dict[str, Any]:
             pass
         elif AHC_TRAIN_KEYS[key] is int:
             value = whole_number(f"{source}: {AHC_TRAIN_SECTION}.{key}", value, 0)
+        elif AHC_TRAIN_KEYS[key] is dict:
+            from baselines.observation_stepper import check_residual
+
+            base, scale = check_residual(value, f"{source}: {AHC_TRAIN_SECTION}.{key}")
+            value = {"base": base, "scale": scale}
         elif value not in AHC_TRAIN_KEYS[key]:
             raise ValueError(f"{source}: {AHC_TRAIN_SECTION}.{key} must be one of {list(AHC_TRAIN_KEYS[key])}, "
                              f"got {value!r}")

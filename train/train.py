@@ -45,6 +45,7 @@ from ahc_env.envs.episode import draw_episode
 from ahc_env.envs.sb3 import make_sb3_vec_env
 from ahc_env.metrics import WARMUP_S, score_window
 from ahc_env.sb3_zip import TRUST_FLAG
+from baselines.observation_stepper import ResidualPolicy
 from eval.metrics import run_metrics
 from eval.policies import INTERFACE_KWARGS, as_policy
 from eval.runners import drive
@@ -52,7 +53,7 @@ from train.checkpoint import apply_resume_hyperparams, checkpoint_timesteps, loa
 from train.config import AHC_TRAIN_SECTION, ENV_ID, TrainConfig, load_hyperparams, parse_entry, policy_argument
 from train.policies import baked_normalization, make_odd, normalizing_extractors, set_policy_normalization
 from train.warm_start import CriticWarmup, apply_warm_start
-from train.wrappers import VEC_EQUIVALENTS
+from train.wrappers import VEC_EQUIVALENTS, ResidualVecEnv
 
 #: Env arguments that define the agent's interface to the plant, as its card records them: the
 #: leaderboard's (:data:`eval.policies.INTERFACE_KWARGS`) but the reward's command penalty,
@@ -94,14 +95,17 @@ def interface_knowledge(interface: dict[str, Any]) -> str:
 
 
 def make_train_env(cfg: TrainConfig, n_envs: int, seed: int):
-    """The SB3 VecEnv ``cfg`` describes: native batched AHC-v0, reward wrapper, VecNormalize
-    (none with the physical scaling, which the policy applies itself)."""
+    """The SB3 VecEnv ``cfg`` describes: native batched AHC-v0, reward wrapper, the residual's base
+    controller (:class:`~train.wrappers.ResidualVecEnv`), VecNormalize (none with the physical
+    scaling, which the policy applies itself)."""
     if cfg.normalize and cfg.ahc["obs_scaling"] == "physical":
         raise ValueError(f"{cfg.source}: normalize and {AHC_TRAIN_SECTION}.obs_scaling: physical would both "
                          "normalise the observation; set normalize: false")
     env = make_sb3_vec_env(n_envs, seed=seed, **cfg.env_kwargs)
     if cfg.env_wrapper:
         env = VEC_EQUIVALENTS[cfg.env_wrapper](env)
+    if cfg.ahc["residual"]:
+        env = ResidualVecEnv(env, **cfg.ahc["residual"], config=AHCConfig.from_kwargs(**cfg.env_kwargs))
     if cfg.normalize:
         gamma = cfg.algo_kwargs.get("gamma", 0.99)
         env = VecNormalize(env, gamma=gamma, **cfg.normalize)
@@ -132,7 +136,8 @@ def validation_seed(i: int) -> np.random.SeedSequence:
 
 def validate(model: Any, stats: dict[str, Any] | None, interface: dict[str, Any], seeds: int = 2,
              scored_s: float = 100.0, seas: dict[str, dict[str, Any]] = VALIDATION_SEAS,
-             extra_env_kwargs: dict[str, Any] | None = None) -> dict[str, float]:
+             extra_env_kwargs: dict[str, Any] | None = None,
+             residual: dict[str, Any] | None = None) -> dict[str, float]:
     """Heave compensation (%) of the deterministic policy per validation sea.
 
     ``seeds`` episodes per sea (:func:`validation_seed`, never the evaluation seed space), each
@@ -140,10 +145,13 @@ def validate(model: Any, stats: dict[str, Any] | None, interface: dict[str, Any]
     (:func:`eval.runners.drive`, observations normalised by the card's
     :class:`~ahc_env.agent_card.ObsNormalizer`) and scored by its metric
     (:func:`eval.metrics.run_metrics` over :func:`~ahc_env.metrics.score_window`); the mean over
-    the seeds.
+    the seeds. ``residual`` (``{"base", "scale"}``): the model is the correction on that controller
+    (:class:`~baselines.observation_stepper.ResidualPolicy`).
     """
     knowledge = interface_knowledge(interface)
-    policy = as_policy(NormalizedModel(model, ObsNormalizer.from_stats(stats), "validation", interface, knowledge))
+    network = NormalizedModel(model, ObsNormalizer.from_stats(stats), "validation", interface, knowledge)
+    policy = as_policy(ResidualPolicy(network, **residual, env_kwargs=interface, name="validation")
+                       if residual else network)
     window = score_window(scored_s)
     out = {}
     for name, condition in seas.items():
@@ -171,6 +179,7 @@ def write_card(zip_path: Path, algo: str, name: str, stats: dict[str, Any] | Non
         "preview_s": interface["preview_steps"] * interface["preview_dt"] if knowledge == "preview" else 0.0,
         "obs_normalization": None if in_policy else stats,
         **({"normalization": IN_POLICY} if in_policy else {}),
+        **({"residual": training["residual"]} if training.get("residual") else {}),
         "training": {**training, "env_kwargs": train_env_kwargs, "sha256": file_sha256(zip_path),
                      **({"obs_stats": stats} if in_policy else {})},
     }
@@ -260,7 +269,8 @@ class ValidationCallback(BaseCallback):
         stats = obs_stats(self.training_env)
         scores = validate(self.model, stats, self.interface, self.eval_seeds, self.eval_scored_s,
                           extra_env_kwargs={k: v for k, v in self.cfg.env_kwargs.items()
-                                            if k not in ("randomize", "sea_state", "episode_s", "setpoint_step")})
+                                            if k not in ("randomize", "sea_state", "episode_s", "setpoint_step")},
+                          residual=self.cfg.ahc["residual"])
         mean = float(np.mean(list(scores.values())))
         wall = time.perf_counter() - self.t_start + self.training_info.get("wall_s_before", 0.0)
         row = {"timesteps": self.num_timesteps, "wall_s": round(wall, 1), **scores, "mean": mean}

@@ -30,7 +30,7 @@ from baselines.ff_pd import FFPDConfig, ff_pd_gains
 from train.policies import actor_head, normalizing_extractors
 
 #: The warm starts ahc-train knows (the ``ahc-train`` section's ``warm_start``).
-WARM_STARTS = ("ff-pd",)
+WARM_STARTS = ("ff-pd", "zero")
 #: SAC's log standard deviation at a warm start (before the squash): 0.05 of full action, as
 #: PPO's ``log_std_init=-3``; SB3's default head starts near 1, which would bury the law in noise.
 SAC_LOG_STD_INIT = -3.0
@@ -52,8 +52,9 @@ def ff_pd_observation_weights(config: AHCConfig, nominal: WinchParams | None = N
 
 
 def apply_warm_start(model: Any, kind: str, config: AHCConfig) -> None:
-    """Set ``model``'s linear action head to the ``kind`` law (:data:`WARM_STARTS`) on the
-    normalised inputs its policy computes, the nonlinear part's weights to zero.
+    """Set ``model``'s linear action head to the ``kind`` law (:data:`WARM_STARTS`: ``ff-pd``, or
+    ``zero`` for no action at all) on the normalised inputs its policy computes, the nonlinear
+    part's weights to zero.
 
     ValueError unless the policy has a :class:`~train.policies.SkipMlpExtractor` (whose first
     features are the normalised observation) and an actor head without hidden layers
@@ -69,7 +70,7 @@ def apply_warm_start(model: Any, kind: str, config: AHCConfig) -> None:
     if head.in_features < n or head.out_features != 1:
         raise ValueError(f"warm start needs the actor's head to read the normalised observation directly "
                          f"(net_arch pi=[]); its input has {head.in_features} features for {n} observations")
-    w = ff_pd_observation_weights(config)
+    w = ff_pd_observation_weights(config) if kind == "ff-pd" else np.zeros(n)
     if w.size != n:
         raise ValueError(f"warm start: the policy takes {n} observations, the env gives {w.size}")
     if bool(th.any(extractors[0].obs_mean != 0)) or extractors[0].is_identity():

@@ -43,3 +43,36 @@ class VecAbsErrorReward(VecEnvWrapper):
 VEC_EQUIVALENTS = {
     "train.wrappers.AbsErrorReward": VecAbsErrorReward,
 }
+
+
+class ResidualVecEnv(VecEnvWrapper):
+    """Training side of :class:`baselines.observation_stepper.ResidualPolicy`: the env applies
+    ``clip(base + scale * action, -1, 1)``, ``base`` the causal controller stepped from each
+    sub-env's last observation, so the agent learns only the correction. Each sub-env's
+    controller restarts with its episode (the observation after a done is the new episode's)."""
+
+    def __init__(self, venv, base: str, scale: float, config) -> None:
+        import baselines
+        from baselines.observation_stepper import CausalStepper, check_residual
+
+        super().__init__(venv)
+        self.base, self.scale = check_residual({"base": base, "scale": scale}, "ResidualVecEnv")
+        self.stepper = CausalStepper(baselines.make(self.base), config, venv.num_envs)
+        self._last_obs = None
+
+    def reset(self):
+        obs = self.venv.reset()
+        self.stepper.reset()
+        self._last_obs = obs
+        return obs
+
+    def step_async(self, actions):
+        base = self.stepper.action(self._last_obs)
+        applied = np.clip(base + self.scale * np.asarray(actions, dtype=np.float64).reshape(base.shape), -1.0, 1.0)
+        self.venv.step_async(applied.astype(np.float32)[:, None])
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self.stepper.reset(dones)
+        self._last_obs = obs
+        return obs, rewards, dones, infos

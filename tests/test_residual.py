@@ -1,0 +1,157 @@
+"""The causal controllers stepped from AHC-v0's observations, and the residual agents built on them:
+the stepped controller scores as its compiled loop, the residual with a zero correction acts as
+its base bit for bit in training and on the leaderboard, and bad descriptions are refused."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+import baselines
+from ahc_env.agent_card import load_agent
+from ahc_env.envs.config import AHCConfig
+from ahc_env.envs.sb3 import make_sb3_vec_env
+from baselines.observation_stepper import CausalStepper, ResidualPolicy, StepperPolicy, check_residual
+from eval.policies import as_policy, resolve_policy
+from eval.runners import run_controller, run_learned
+from eval.suite import prepare
+from eval.scenarios import get_scenario
+from train.config import HYPERPARAMS_DIR, read_yaml
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def beam_run():
+    """A saturating beam sea, 60 s warm-up + 200 s scored: where the MPC plans around the stops."""
+    return prepare([get_scenario("beam-saturation")], seed=0, scored_s=200.0)[0]
+
+
+@pytest.mark.parametrize("name,tolerance", [("ff-pd", 1e-6), ("lqg", 0.05), ("mpc-predict", 0.1)])
+def test_stepped_controller_scores_as_its_compiled_loop(name, tolerance, beam_run):
+    """Same update (causal_update), fed from the float32 observation with the odometer integrated
+    over the control period instead of the plant step: the same score to ``tolerance`` points
+    (ff-pd reads no odometer). With the env's default command scale (5) the MPC, which commands
+    up to about 20 here, scores lower: why residual agents train with command_scale 20."""
+    compiled = run_controller(resolve_policy(name), beam_run).metrics["heave_compensation_pct"]
+    stepped = run_learned(as_policy(StepperPolicy(baselines.make(name), {"command_scale": 20.0})), [beam_run])[0]
+    assert stepped.metrics["heave_compensation_pct"] == pytest.approx(compiled, abs=tolerance)
+    if name == "mpc-predict":
+        limited = run_learned(as_policy(StepperPolicy(baselines.make(name))), [beam_run])[0]
+        assert limited.metrics["heave_compensation_pct"] < compiled - 0.5
+
+
+def test_stepper_rows_are_independent_and_restart_with_their_episode():
+    config = AHCConfig.from_kwargs(command_scale=20.0)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(0.0, 0.3, (40, 3, 10)).astype(np.float32)
+    together = CausalStepper(baselines.make("lqg"), config, 3)
+    alone = CausalStepper(baselines.make("lqg"), config, 1)
+    a = np.array([together.command(o) for o in obs])
+    b = np.array([alone.command(o[1:2]) for o in obs])
+    np.testing.assert_array_equal(a[:, 1], b[:, 0])
+    together.reset(np.array([False, True, False]))
+    again = np.array([together.command(o) for o in obs])
+    np.testing.assert_array_equal(again[:, 1], a[:, 1])  # row 1 started afresh
+    assert not np.array_equal(again[:, 0], a[:, 0])      # row 0 carried on
+
+
+def test_stepper_and_residual_refuse_what_they_cannot_run():
+    config = AHCConfig.from_kwargs()
+    with pytest.raises(ValueError, match="not a causal controller"):
+        CausalStepper(baselines.make("pd"), config, 1)
+    with pytest.raises(ValueError, match="control_dt"):
+        CausalStepper(baselines.make("ff-pd"), AHCConfig.from_kwargs(control_dt=0.1), 1)
+    with pytest.raises(ValueError, match=r"obs must have shape \(2, 9 or more\)"):
+        CausalStepper(baselines.make("ff-pd"), config, 2).command(np.zeros((3, 10)))
+    with pytest.raises(ValueError, match=r"residual base must be one of \['ff-pd', 'lqg', 'mpc-predict'\]"):
+        check_residual({"base": "pd", "scale": 0.1}, "card")
+    with pytest.raises(ValueError, match=r"scale must be a number in \(0, 1\]"):
+        check_residual({"base": "lqg", "scale": 2.0}, "card")
+    with pytest.raises(ValueError, match="keys base and scale"):
+        check_residual({"base": "lqg"}, "card")
+    from train.config import parse_ahc_section
+
+    with pytest.raises(ValueError, match=r"ahc-train.residual: residual base must be one of"):
+        parse_ahc_section({"residual": {"base": "smc", "scale": 0.1}}, "x.yml")
+    assert parse_ahc_section({"residual": {"base": "lqg", "scale": 1}}, "x.yml")["residual"] == \
+        {"base": "lqg", "scale": 1.0}
+
+
+class _Constant:
+    """A network that always says ``value``."""
+
+    def __init__(self, value: float) -> None:
+        self.value = value
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return np.full((np.asarray(obs).shape[0], 1), self.value, dtype=np.float32), None
+
+
+def test_residual_adds_its_scaled_correction_to_the_base_command(beam_run):
+    kwargs = {"command_scale": 20.0}
+    obs = np.zeros((2, 10), dtype=np.float32)
+    obs[:, 5] = [0.4, -0.2]  # heave velocity: ff-pd acts on it from the first step
+    base, _ = StepperPolicy(baselines.make("ff-pd"), kwargs).predict(obs)
+    residual, state = ResidualPolicy(_Constant(0.5), "ff-pd", 0.1, kwargs).predict(obs)
+    np.testing.assert_allclose(residual, np.clip(base + 0.05, -1, 1), atol=1e-7)
+    assert isinstance(state, tuple) and isinstance(state[0], CausalStepper)
+    # with no correction, the residual agent runs as its base through the leaderboard's runner
+    zero = run_learned(as_policy(ResidualPolicy(_Constant(0.0), "lqg", 0.1, kwargs)), [beam_run])[0]
+    stepped = run_learned(as_policy(StepperPolicy(baselines.make("lqg"), kwargs)), [beam_run])[0]
+    assert zero.metrics["heave_compensation_pct"] == stepped.metrics["heave_compensation_pct"]
+
+
+def test_residual_vec_env_applies_the_base_plus_the_scaled_action():
+    from train.wrappers import ResidualVecEnv
+
+    kwargs = {"command_scale": 20.0, "episode_s": 3.0, "sea_state": "rough"}
+    config = AHCConfig.from_kwargs(**kwargs)
+    wrapped = ResidualVecEnv(make_sb3_vec_env(2, seed=4, **kwargs), "ff-pd", 0.2, config)
+    plain = make_sb3_vec_env(2, seed=4, **kwargs)
+    stepper = CausalStepper(baselines.make("ff-pd"), config, 2)
+    obs_w, obs_p = wrapped.reset(), plain.reset()
+    actions = np.array([[0.3], [-0.5]], dtype=np.float32)
+    for k in range(config.n_steps + 5):  # past the end: both auto-reset, the base restarts with it
+        applied = np.clip(stepper.action(obs_p) + 0.2 * actions[:, 0].astype(float), -1, 1).astype(np.float32)[:, None]
+        obs_w, rew_w, done_w, _ = wrapped.step(actions)
+        obs_p, rew_p, done_p, _ = plain.step(applied)
+        stepper.reset(done_p)
+        np.testing.assert_array_equal(obs_w, obs_p)
+        np.testing.assert_array_equal(rew_w, rew_p)
+        np.testing.assert_array_equal(done_w, done_p)
+    assert done_p.any() or k >= config.n_steps
+
+
+def test_residual_agent_trains_ships_its_base_on_the_card_and_scores_as_it(tmp_path, beam_run):
+    """ahc-train with the residual section: the card names the base; ahc-eval's loader adds the
+    base's command. With the actor frozen (critic warm-up past the run) the correction is the zero
+    warm start, so the agent scores as the stepped base exactly."""
+    from train.cli import main
+
+    cfg = read_yaml(HYPERPARAMS_DIR / "ppo-residual.yml")
+    cfg["AHC-v0"].update(n_envs=2, n_steps=64, batch_size=64, n_epochs=1)
+    cfg["ahc-train"]["critic_warmup"] = 10_000
+    cfg["ahc-train"]["residual"] = {"base": "lqg", "scale": 0.1}  # the same path, without the QP's time
+    conf = tmp_path / "ppo-residual.yml"
+    conf.write_text(yaml.safe_dump(cfg))
+    rc = main(["--algo", "ppo", "--config", str(conf), "--timesteps", "128", "--out", str(tmp_path), "--name", "res",
+               "--eval-seeds", "1", "--eval-scored-s", "5", "--quiet"])
+    assert rc == 0
+    zip_path = tmp_path / "res.zip"
+    card = json.loads(zip_path.with_suffix(".json").read_text())
+    assert card["residual"] == {"base": "lqg", "scale": 0.1} and card["env_kwargs"]["command_scale"] == 20.0
+    policy = resolve_policy(str(zip_path))
+    assert isinstance(policy.obj, ResidualPolicy) and policy.knowledge == "causal"
+    agent = run_learned(policy, [beam_run])[0]
+    base = run_learned(as_policy(StepperPolicy(baselines.make("lqg"), {"command_scale": 20.0})), [beam_run])[0]
+    assert agent.metrics["heave_compensation_pct"] == base.metrics["heave_compensation_pct"]
+    with pytest.raises(ValueError, match="is a correction on 'lqg'"):
+        load_agent(zip_path).predict(np.zeros((1, 10), dtype=np.float32))
