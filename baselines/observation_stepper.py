@@ -24,6 +24,7 @@ from typing import Any
 import numba
 import numpy as np
 
+import baselines
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import PRESSURE_SCALE_PA, observation_names
 from baselines.causal_loop import EST_SIZE, CausalLaw, causal_update
@@ -195,8 +196,6 @@ class ResidualPolicy:
 
     def __init__(self, network: Any, base: str, scale: float, env_kwargs: dict[str, Any] | None = None,
                  name: str | None = None) -> None:
-        import baselines  # the package's registry; this module is one of its parts
-
         self.base, self.scale = check_residual({"base": base, "scale": scale}, "ResidualPolicy")
         self.network = network
         self.controller = baselines.make(self.base)

@@ -52,6 +52,7 @@ class ResidualVecEnv(VecEnvWrapper):
     controller restarts with its episode (the observation after a done is the new episode's)."""
 
     def __init__(self, venv, base: str, scale: float, config) -> None:
+        # Imported here: rl_zoo3 imports this module for AbsErrorReward alone.
         import baselines
         from baselines.observation_stepper import CausalStepper, check_residual
 

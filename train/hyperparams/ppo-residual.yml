@@ -3,7 +3,8 @@
 # the strongest causal controller and starts as it (warm_start: zero).
 # ahc-train --algo ppo --config train/hyperparams/ppo-residual.yml --name ppo-residual --out runs/ppo-residual
 # (rl-baselines3-zoo reads the AHC-v0 entry only, so it would train a plain agent: the residual is
-# ahc-train's.)
+# ahc-train's.) Measured: 800k steps in 8 minutes moved the validation mean from 89.76 % (the base)
+# to 89.73 % (best 89.75): no agent is shipped from it (README "Tried ...").
 AHC-v0:
   n_envs: 16
   n_timesteps: !!float 1.5e6
@@ -12,8 +13,9 @@ AHC-v0:
   env_wrapper: train.wrappers.AbsErrorReward
   env_kwargs:
     control_dt: 0.05
-    # mpc-predict commands up to about 20 in saturating seas; with AHC-v0's default 5 it would
-    # lose 2.4 points on beam-saturation (seed 0, 200 s)
+    # mpc-predict commands up to about 20 in saturating seas: limited to AHC-v0's default 5, the
+    # stepped controller scores 68.1 % instead of 70.5 % on the validation beam sea, 65.3 instead
+    # of 68.6 on the validation offset (validation seeds)
     command_scale: 20.0
     episode_s: 100.0
     command_penalty: 0.0
