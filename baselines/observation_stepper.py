@@ -28,6 +28,7 @@ import baselines
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import PRESSURE_SCALE_PA, observation_names
 from baselines.causal_loop import EST_SIZE, CausalLaw, causal_update
+from ahc_env.sensors.mru import MRU_PRESETS
 from baselines.qp import qp_workspace_nb
 
 #: Observation components the stepper reads (the newest frame), in the order :func:`_step_rows` takes them.
@@ -159,18 +160,32 @@ class StepperPolicy:
 RESIDUAL_BASES = ("ff-pd", "lqg", "mpc-predict")
 
 
-def check_residual(residual: Any, who: str) -> tuple[str, float]:
-    """``(base, scale)`` of a residual description ``{"base": NAME, "scale": FRACTION}``; one-line
-    ``ValueError`` naming ``who`` and the allowed values otherwise."""
-    if not isinstance(residual, dict) or set(residual) != {"base", "scale"}:
-        raise ValueError(f"{who}: residual must be a mapping with keys base and scale, got {residual!r}")
-    base, scale = residual["base"], residual["scale"]
+#: Motion sensors a residual's correction may be restricted to (``ahc_env.sensors.mru.MRU_PRESETS``).
+RESIDUAL_SENSORS = ("ideal", "realistic")
+
+
+def check_residual(residual: Any, who: str) -> dict[str, Any]:
+    """The residual description ``{"base": NAME, "scale": FRACTION[, "mru": SENSOR]}`` checked and
+    normalised; one-line ``ValueError`` naming ``who`` and the allowed values otherwise. ``mru``
+    restricts the correction to envs with that motion sensor (an agent per sensing
+    configuration): under any other the agent is its base alone."""
+    if not isinstance(residual, dict) or not {"base", "scale"} <= set(residual) <= {"base", "scale", "mru"}:
+        raise ValueError(f"{who}: residual must be a mapping with keys base and scale (and optionally mru), "
+                         f"got {residual!r}")
+    base, scale, mru = residual["base"], residual["scale"], residual.get("mru")
     if base not in RESIDUAL_BASES:
         raise ValueError(f"{who}: residual base must be one of {list(RESIDUAL_BASES)}, got {base!r}")
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (0.0 < float(scale) <= 1.0):
         raise ValueError(f"{who}: residual scale must be a number in (0, 1] (a fraction of the full action), "
                          f"got {scale!r}")
-    return str(base), float(scale)
+    if mru is not None and mru not in RESIDUAL_SENSORS:
+        raise ValueError(f"{who}: residual mru must be one of {list(RESIDUAL_SENSORS)} or absent, got {mru!r}")
+    return {"base": str(base), "scale": float(scale), **({"mru": mru} if mru is not None else {})}
+
+
+def episode_sensors(config: AHCConfig) -> tuple[Any, ...]:
+    """The motion sensors the episodes of ``config`` are drawn with (``randomize``'s choices, else its ``mru``)."""
+    return tuple((config.choices or {}).get("mru", ())) or (config.mru,)
 
 
 class ResidualPolicy:
@@ -189,14 +204,18 @@ class ResidualPolicy:
         The network's reach, a fraction of the full action (0, 1].
     env_kwargs : dict
         The interface the network was trained with (its ``control_dt`` and ``command_scale``).
+    mru : str, optional
+        The motion sensor the correction was trained for (:data:`RESIDUAL_SENSORS`); elsewhere
+        :meth:`for_config` gives the base alone.
     """
 
     supports_batch = True
     knowledge = "causal"
 
     def __init__(self, network: Any, base: str, scale: float, env_kwargs: dict[str, Any] | None = None,
-                 name: str | None = None) -> None:
-        self.base, self.scale = check_residual({"base": base, "scale": scale}, "ResidualPolicy")
+                 name: str | None = None, mru: str | None = None) -> None:
+        spec = check_residual({"base": base, "scale": scale, "mru": mru}, "ResidualPolicy")
+        self.base, self.scale, self.mru = spec["base"], spec["scale"], spec.get("mru")
         self.network = network
         self.controller = baselines.make(self.base)
         self.env_kwargs = dict(env_kwargs or {})
@@ -209,6 +228,19 @@ class ResidualPolicy:
         """The network's SB3 model (its spaces are the policy's)."""
         return getattr(self.network, "model", None)
 
+    def for_config(self, config: AHCConfig) -> Any:
+        """What runs in an env of ``config``: this policy, or its base alone where the correction
+        is restricted to another motion sensor (the runner asks once per batch of episodes)."""
+        if self.mru is None:
+            return self
+        matches = {unit == MRU_PRESETS[self.mru] for unit in episode_sensors(config)}
+        if matches == {True}:
+            return self
+        if matches == {False}:
+            return StepperPolicy(self.controller, self.env_kwargs)
+        raise ValueError(f"policy {self.name!r}: its correction is for the {self.mru} MRU alone, and these episodes "
+                         "draw their motion sensor from a mix; run it on one sensor at a time")
+
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, tuple[CausalStepper, Any]]:
         stepper_in, network_state = state if isinstance(state, tuple) else (None, None)
@@ -219,4 +251,5 @@ class ResidualPolicy:
         action = np.clip(base + self.scale * np.asarray(correction, dtype=np.float64).reshape(base.shape), -1.0, 1.0)
         action = action.astype(np.float32)[:, None]
         return (action if np.ndim(observation) > 1 else action[0]), (stepper, network_state)
-__all__ = ["READS", "RESIDUAL_BASES", "CausalStepper", "ResidualPolicy", "StepperPolicy", "check_residual", "stepper_state"]
+__all__ = ["READS", "RESIDUAL_BASES", "RESIDUAL_SENSORS", "CausalStepper", "ResidualPolicy", "StepperPolicy",
+           "check_residual", "episode_sensors", "stepper_state"]

@@ -213,9 +213,10 @@ def _load_agent(spec: str, trust: bool = False) -> PolicyEntry:
         raise ValueError(f"policy {text!r}: cannot load the agent ({type(exc).__name__}: {exc})") from None
     entry = as_policy(agent, text)
     if agent.residual:
-        base, scale = check_residual(agent.residual, f"agent card {agent.path.with_suffix('.json')}")
+        spec = check_residual(agent.residual, f"agent card {agent.path.with_suffix('.json')}")
         network = NormalizedModel(agent.model, agent.normalizer, agent.name, agent.env_kwargs, agent.knowledge)
-        entry = replace(entry, obj=ResidualPolicy(network, base, scale, agent.env_kwargs, agent.name))
+        entry = replace(entry, obj=ResidualPolicy(network, spec["base"], spec["scale"], agent.env_kwargs, agent.name,
+                                                  spec.get("mru")))
     return entry
 
 

@@ -126,9 +126,10 @@ def run_controller(policy: PolicyEntry, prepared: Prepared, keep_plot: bool = Tr
 
 
 def core_signature(config: AHCConfig) -> tuple:
-    """What must agree for two episodes to share one :class:`AHCCore`."""
+    """What must agree for two episodes to share one :class:`AHCCore` (and, the motion sensor, one
+    policy: a policy with ``for_config`` may run differently per sensor)."""
     return (config.n_steps, config.n_sub, config.preview_steps, config.preview_dt, config.preview, config.command_scale,
-            config.rope_travel_m, config.command_penalty, observation_bounds(config).tobytes())
+            config.rope_travel_m, config.command_penalty, observation_bounds(config).tobytes(), config.mru)
 
 
 def run_learned(policy: PolicyEntry, prepared: Sequence[Prepared], keep_plot: bool = True,
@@ -181,6 +182,10 @@ def drive(policy: PolicyEntry, config: AHCConfig, episodes: Sequence[Episode],
     when the caller has it already (exactly ``episode.net_heave.evaluate(t)``).
     """
     m = len(episodes)
+    # A policy per sensing configuration resolves here (e.g. a residual agent's correction
+    # restricted to one motion sensor); ``config`` is the env's, shared by every episode.
+    resolve = getattr(policy.obj, "for_config", None)
+    obj = resolve(config) if callable(resolve) else policy.obj
     core = AHCCore(config, m)
     for i, ep in enumerate(episodes):
         core.load_episode(i, ep)
@@ -194,7 +199,7 @@ def drive(policy: PolicyEntry, config: AHCConfig, episodes: Sequence[Episode],
         state, starts = None, np.ones(width, dtype=bool)
         for k in range(n):
             buf[:m] = core.obs
-            action, state = _predict(policy, buf, state, starts)
+            action, state = _predict(policy, obj, buf, state, starts)
             starts = np.zeros(width, dtype=bool)
             a = _checked(policy, action, ((width, 1), (width,)))
             core.step(a[:m])
@@ -206,7 +211,7 @@ def drive(policy: PolicyEntry, config: AHCConfig, episodes: Sequence[Episode],
         actions = np.empty(m)
         for k in range(n):
             for i in range(m):
-                action, states[i] = _predict(policy, core.obs[i].copy(), states[i], start)
+                action, states[i] = _predict(policy, obj, core.obs[i].copy(), states[i], start)
                 actions[i] = _checked(policy, action, ((1,), (), (1, 1)))[0]
             start = np.zeros(1, dtype=bool)
             core.step(actions)
@@ -224,10 +229,10 @@ def drive(policy: PolicyEntry, config: AHCConfig, episodes: Sequence[Episode],
     return out, wall
 
 
-def _predict(policy: PolicyEntry, obs: np.ndarray, state: Any, starts: np.ndarray) -> tuple[Any, Any]:
-    """``policy.obj.predict``; a policy that raises is a bad input named in one line, not a traceback."""
+def _predict(policy: PolicyEntry, obj: Any, obs: np.ndarray, state: Any, starts: np.ndarray) -> tuple[Any, Any]:
+    """``obj.predict`` (``policy``'s object); a policy that raises is a bad input named in one line, not a traceback."""
     try:
-        out = policy.obj.predict(obs, state=state, episode_start=starts, deterministic=True)
+        out = obj.predict(obs, state=state, episode_start=starts, deterministic=True)
     except Exception as exc:  # the user's code: any exception it raises is reported, not ours
         raise ValueError(f"policy {policy.name!r}: predict raised {type(exc).__name__}: {exc}") from None
     if not (isinstance(out, tuple) and len(out) == 2):

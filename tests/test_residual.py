@@ -155,3 +155,57 @@ def test_residual_agent_trains_ships_its_base_on_the_card_and_scores_as_it(tmp_p
     assert agent.metrics["heave_compensation_pct"] == base.metrics["heave_compensation_pct"]
     with pytest.raises(ValueError, match="is a correction on 'lqg'"):
         load_agent(zip_path).predict(np.zeros((1, 10), dtype=np.float32))
+
+
+def test_a_correction_for_one_motion_sensor_leaves_the_base_alone_under_another():
+    """An agent per sensing configuration: ``mru`` on the residual restricts the correction to
+    that sensor; under the other the runner gets the base alone (one policy per batch: the
+    leaderboard batches episodes of one sensor together)."""
+    kwargs = {"command_scale": 20.0}
+    policy = ResidualPolicy(_Constant(0.3), "ff-pd", 0.1, kwargs, mru="realistic")
+    assert policy.for_config(AHCConfig.from_kwargs(mru="realistic", **kwargs)) is policy
+    assert isinstance(policy.for_config(AHCConfig.from_kwargs(**kwargs)), StepperPolicy)
+    runs = prepare([get_scenario("moderate"), get_scenario("mru-moderate")], seed=2, scored_s=20.0)
+    entry = as_policy(policy)
+    restricted = {r.scenario: r.metrics["heave_compensation_pct"] for r in run_learned(entry, runs)}
+    base = {r.scenario: r.metrics["heave_compensation_pct"]
+            for r in run_learned(as_policy(StepperPolicy(baselines.make("ff-pd"), kwargs)), runs)}
+    everywhere = {r.scenario: r.metrics["heave_compensation_pct"]
+                  for r in run_learned(as_policy(ResidualPolicy(_Constant(0.3), "ff-pd", 0.1, kwargs)), runs)}
+    assert restricted["moderate"] == base["moderate"] != everywhere["moderate"]
+    assert restricted["mru-moderate"] == everywhere["mru-moderate"] != base["mru-moderate"]
+    with pytest.raises(ValueError, match=r"residual mru must be one of \['ideal', 'realistic'\]"):
+        check_residual({"base": "lqg", "scale": 0.1, "mru": "good"}, "card")
+    from train.wrappers import ResidualVecEnv
+
+    mixed = {"randomize": {"mru": ["ideal", "realistic"]}}
+    with pytest.raises(ValueError, match="every training episode must have it"):
+        ResidualVecEnv(make_sb3_vec_env(1, seed=0, **mixed), "ff-pd", 0.1, AHCConfig.from_kwargs(**mixed), mru="realistic")
+
+
+def test_linear_search_writes_a_residual_agent_that_acts_as_its_gains(tmp_path):
+    """A tiny search (lqg base for speed): the saved agent, loaded as ahc-eval loads it, scores as
+    the ResidualPolicy of the gains it found; its card names the method and the sensor."""
+    from train.linear_search import LinearCorrection, main
+
+    cfg = read_yaml(HYPERPARAMS_DIR / "ppo-residual-mru.yml")
+    cfg["ahc-train"]["residual"]["base"] = "lqg"
+    cfg["AHC-v0"]["env_kwargs"]["randomize"] = {"hs_m": [2.0, 3.0], "mru": ["realistic"]}
+    conf = tmp_path / "mru.yml"
+    conf.write_text(yaml.safe_dump(cfg))
+    rc = main(["--config", str(conf), "--inputs", "net_heave_velocity", "--episodes", "1", "--scored-s", "10",
+               "--evals", "4", "--out", str(tmp_path), "--name", "lin"])
+    assert rc == 0
+    card = json.loads((tmp_path / "lin.json").read_text())
+    assert card["residual"] == {"base": "lqg", "scale": 1.0, "mru": "realistic"}
+    assert card["training"]["method"].startswith("linear-search") and card["training"]["search"]["evals"] <= 4
+    gains = np.array(card["training"]["search"]["gains"])
+    run = prepare([get_scenario("mru-moderate")], seed=1, scored_s=10.0)
+    loaded = run_learned(resolve_policy(str(tmp_path / "lin.zip")), run)[0]
+    direct = ResidualPolicy(LinearCorrection(np.array([5]), gains), "lqg", 1.0, {"command_scale": 20.0}, mru="realistic")
+    # the same law; the network computes it in float32
+    assert loaded.metrics["heave_compensation_pct"] == pytest.approx(
+        run_learned(as_policy(direct), run)[0].metrics["heave_compensation_pct"], abs=1e-4)
+    with pytest.raises(ValueError, match="draw their motion sensor from a mix"):
+        direct.for_config(AHCConfig.from_kwargs(randomize={"mru": ["ideal", "realistic"]}))
+    assert main(["--config", str(conf), "--inputs", "colour", "--out", str(tmp_path)]) == 2

@@ -208,8 +208,7 @@ def parse_ahc_section(section: Any, source: str) -> dict[str, Any]:
         elif AHC_TRAIN_KEYS[key] is dict:
             from baselines.observation_stepper import check_residual
 
-            base, scale = check_residual(value, f"{source}: {AHC_TRAIN_SECTION}.{key}")
-            value = {"base": base, "scale": scale}
+            value = check_residual(value, f"{source}: {AHC_TRAIN_SECTION}.{key}")
         elif value not in AHC_TRAIN_KEYS[key]:
             raise ValueError(f"{source}: {AHC_TRAIN_SECTION}.{key} must be one of {list(AHC_TRAIN_KEYS[key])}, "
                              f"got {value!r}")

@@ -51,13 +51,18 @@ class ResidualVecEnv(VecEnvWrapper):
     sub-env's last observation, so the agent learns only the correction. Each sub-env's
     controller restarts with its episode (the observation after a done is the new episode's)."""
 
-    def __init__(self, venv, base: str, scale: float, config) -> None:
+    def __init__(self, venv, base: str, scale: float, config, mru: str | None = None) -> None:
         # Imported here: rl_zoo3 imports this module for AbsErrorReward alone.
         import baselines
-        from baselines.observation_stepper import CausalStepper, check_residual
+        from ahc_env.sensors.mru import MRU_PRESETS
+        from baselines.observation_stepper import CausalStepper, check_residual, episode_sensors
 
         super().__init__(venv)
-        self.base, self.scale = check_residual({"base": base, "scale": scale}, "ResidualVecEnv")
+        spec = check_residual({"base": base, "scale": scale, "mru": mru}, "ResidualVecEnv")
+        self.base, self.scale = spec["base"], spec["scale"]
+        if mru is not None and any(unit != MRU_PRESETS[mru] for unit in episode_sensors(config)):
+            raise ValueError(f"residual mru {mru!r}: the correction is for that motion sensor alone, so every "
+                             f"training episode must have it (env_kwargs mru, or randomize mru: [{mru}])")
         self.stepper = CausalStepper(baselines.make(self.base), config, venv.num_envs)
         self._last_obs = None
 
