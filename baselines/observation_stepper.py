@@ -155,7 +155,6 @@ class StepperPolicy:
         return (action if np.ndim(observation) > 1 else action[0]), stepper
 
 
-
 #: Controllers a residual agent may build on (the causal ones :class:`CausalStepper` steps).
 RESIDUAL_BASES = ("ff-pd", "lqg", "mpc-predict")
 
