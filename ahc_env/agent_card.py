@@ -228,8 +228,9 @@ class Agent(NormalizingPredictor):
 
     @property
     def residual(self) -> dict[str, Any] | None:
-        """The card's ``residual`` (``{"base": controller, "scale": fraction}``): the network is a
-        correction on that causal controller's command, not a policy alone."""
+        """The card's ``residual`` (``{"base": controller, "scale": fraction}``, optionally ``"mru"``:
+        the motion sensor the correction is for): the network is a correction on that causal
+        controller's command, not a policy alone."""
         return self.card.get("residual")
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
