@@ -182,6 +182,23 @@ def check_residual(residual: Any, who: str) -> dict[str, Any]:
     return {"base": str(base), "scale": float(scale), **({"mru": mru} if mru is not None else {})}
 
 
+def residual_action(base: np.ndarray, correction: Any, scale: float) -> np.ndarray:
+    """``clip(base + scale * correction, -1, 1)``, float64, shaped as ``base``: the action a residual
+    agent applies (one formula for training and evaluation)."""
+    return np.clip(base + scale * np.asarray(correction, dtype=np.float64).reshape(base.shape), -1.0, 1.0)
+
+
+def residual_stepper(residual: dict[str, Any], config: AHCConfig, n: int, who: str) -> CausalStepper:
+    """The base controller of a training env for ``residual`` (checked), ``n`` rows; ``ValueError``
+    when the correction is restricted to a motion sensor that not every episode of ``config`` has."""
+    spec = check_residual(residual, who)
+    mru = spec.get("mru")
+    if mru is not None and any(unit != MRU_PRESETS[mru] for unit in episode_sensors(config)):
+        raise ValueError(f"{who}: residual mru {mru!r}: the correction is for that motion sensor alone, so every "
+                         f"training episode must have it (env_kwargs mru, or randomize mru: [{mru}])")
+    return CausalStepper(baselines.make(spec["base"]), config, n)
+
+
 def episode_sensors(config: AHCConfig) -> tuple[Any, ...]:
     """The motion sensors the episodes of ``config`` are drawn with (``randomize``'s choices, else its ``mru``)."""
     return tuple((config.choices or {}).get("mru", ())) or (config.mru,)
@@ -244,11 +261,9 @@ class ResidualPolicy:
                 deterministic: bool = True) -> tuple[np.ndarray, tuple[CausalStepper, Any]]:
         stepper_in, network_state = state if isinstance(state, tuple) else (None, None)
         stepper, batch = stepper_state(stepper_in, self.controller, self.config, observation, episode_start)
-        base = stepper.action(batch)
         correction, network_state = self.network.predict(batch, state=network_state, episode_start=episode_start,
                                                          deterministic=deterministic)
-        action = np.clip(base + self.scale * np.asarray(correction, dtype=np.float64).reshape(base.shape), -1.0, 1.0)
-        action = action.astype(np.float32)[:, None]
+        action = residual_action(stepper.action(batch), correction, self.scale).astype(np.float32)[:, None]
         return (action if np.ndim(observation) > 1 else action[0]), (stepper, network_state)
 __all__ = ["READS", "RESIDUAL_BASES", "RESIDUAL_SENSORS", "CausalStepper", "ResidualPolicy", "StepperPolicy",
-           "check_residual", "episode_sensors", "stepper_state"]
+           "check_residual", "episode_sensors", "residual_action", "residual_stepper", "stepper_state"]

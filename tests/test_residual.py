@@ -128,6 +128,20 @@ def test_residual_vec_env_applies_the_base_plus_the_scaled_action():
         np.testing.assert_array_equal(rew_w, rew_p)
         np.testing.assert_array_equal(done_w, done_p)
     assert done_p.any() or k >= config.n_steps
+    # the gymnasium wrapper (rl_zoo3's env_wrapper, RLlib) is the same arithmetic on one env
+    import gymnasium as gym
+    from train.wrappers import ResidualAction
+
+    single = ResidualAction(gym.make("AHC-v0", **kwargs), "ff-pd", 0.2)
+    wrapped = ResidualVecEnv(make_sb3_vec_env(2, seed=4, **kwargs), "ff-pd", 0.2, config)
+    obs_s, _ = single.reset(seed=4)
+    obs_w = wrapped.reset()
+    np.testing.assert_array_equal(obs_s, obs_w[0])
+    for _ in range(10):
+        obs_s, rew_s, *_ = single.step(actions[0])
+        obs_w, rew_w, _, _ = wrapped.step(actions)
+        np.testing.assert_array_equal(obs_s, obs_w[0])
+        assert rew_s == pytest.approx(float(rew_w[0]), rel=1e-6)
 
 
 def test_residual_agent_trains_ships_its_base_on_the_card_and_scores_as_it(tmp_path, beam_run):

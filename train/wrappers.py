@@ -1,12 +1,14 @@
-"""Reward shaping used in training (the env and its leaderboard metric are untouched).
+"""Training wrappers: reward shaping, and the residual agents' base controller (the env and its
+leaderboard metric are untouched).
 
 AHC-v0 rewards ``r = -(e / sigma)^2 - p a^2``: at 99 % heave compensation a step earns about
 ``-1e-4``, so the squared error leaves almost no signal to tell a 98 % policy from a 99.5 % one.
 :class:`AbsErrorReward` gives ``-sqrt(-r)`` instead, ``-|e| / sigma`` when the command penalty
 ``p`` is 0: the same optimum, ranked the same way, with a gradient that does not vanish near it.
 
-Both a gymnasium wrapper (for ``rl_zoo3``'s ``env_wrapper``) and a ``VecEnvWrapper`` (for the
-native batched SB3 env ``ahc-train`` collects with) are given; they compute the same thing.
+Each comes as a gymnasium wrapper (for ``rl_zoo3``'s ``env_wrapper``, RLlib, a hand loop) and a
+``VecEnvWrapper`` (for the native batched SB3 env ``ahc-train`` collects with); the two compute
+the same thing.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
+
+from baselines.observation_stepper import residual_action, residual_stepper
 
 
 def abs_error_reward(reward):
@@ -45,25 +49,42 @@ VEC_EQUIVALENTS = {
 }
 
 
+class ResidualAction(gym.Wrapper):
+    """Training side of :class:`baselines.observation_stepper.ResidualPolicy` for one env (for
+    rl_zoo3's ``env_wrapper`` with ``env_wrapper_kwargs``, RLlib, a hand loop): ``step(action)``
+    applies ``clip(base + scale * action, -1, 1)``, ``base`` the causal controller stepped from the
+    last observation, restarted at every ``reset``."""
+
+    def __init__(self, env, base: str = "mpc-predict", scale: float = 0.1, mru: str | None = None) -> None:
+        super().__init__(env)
+        self.scale = float(scale)
+        self.stepper = residual_stepper({"base": base, "scale": scale, "mru": mru}, env.unwrapped.config, 1,
+                                        "ResidualAction")
+        self._last_obs = None
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.stepper.reset()
+        self._last_obs = obs
+        return obs, info
+
+    def step(self, action):
+        applied = residual_action(self.stepper.action(self._last_obs[None]), action, self.scale)
+        obs, reward, terminated, truncated, info = self.env.step(applied.astype(np.float32))
+        self._last_obs = obs
+        return obs, reward, terminated, truncated, info
+
+
 class ResidualVecEnv(VecEnvWrapper):
-    """Training side of :class:`baselines.observation_stepper.ResidualPolicy`: the env applies
-    ``clip(base + scale * action, -1, 1)``, ``base`` the causal controller stepped from each
-    sub-env's last observation, so the agent learns only the correction. Each sub-env's
-    controller restarts with its episode (the observation after a done is the new episode's)."""
+    """:class:`ResidualAction` on an SB3 ``VecEnv`` (what ``ahc-train`` collects with for a config's
+    ``residual``). Each sub-env's controller restarts with its episode (the observation after a
+    done is the new episode's)."""
 
     def __init__(self, venv, base: str, scale: float, config, mru: str | None = None) -> None:
-        # Imported here: rl_zoo3 imports this module for AbsErrorReward alone.
-        import baselines
-        from ahc_env.sensors.mru import MRU_PRESETS
-        from baselines.observation_stepper import CausalStepper, check_residual, episode_sensors
-
         super().__init__(venv)
-        spec = check_residual({"base": base, "scale": scale, "mru": mru}, "ResidualVecEnv")
-        self.base, self.scale = spec["base"], spec["scale"]
-        if mru is not None and any(unit != MRU_PRESETS[mru] for unit in episode_sensors(config)):
-            raise ValueError(f"residual mru {mru!r}: the correction is for that motion sensor alone, so every "
-                             f"training episode must have it (env_kwargs mru, or randomize mru: [{mru}])")
-        self.stepper = CausalStepper(baselines.make(self.base), config, venv.num_envs)
+        self.scale = float(scale)
+        self.stepper = residual_stepper({"base": base, "scale": scale, "mru": mru}, config, venv.num_envs,
+                                        "ResidualVecEnv")
         self._last_obs = None
 
     def reset(self):
@@ -73,8 +94,7 @@ class ResidualVecEnv(VecEnvWrapper):
         return obs
 
     def step_async(self, actions):
-        base = self.stepper.action(self._last_obs)
-        applied = np.clip(base + self.scale * np.asarray(actions, dtype=np.float64).reshape(base.shape), -1.0, 1.0)
+        applied = residual_action(self.stepper.action(self._last_obs), actions, self.scale)
         self.venv.step_async(applied.astype(np.float32)[:, None])
 
     def step_wait(self):
