@@ -11,8 +11,9 @@ it stays causal.
 
 What differs from the compiled loop is the odometer: the compiled loop integrates the rope speed
 at every 1 ms plant step, the stepper by the trapezoidal rule over the control period from the
-observed speeds (and in float32, as the observation holds them). The rope speed is observed over
-the *nominal* winch's full-swash speed here, so the scenario's true winch does not enter.
+observed speeds (and in float32, as the observation holds them). The observed rope speed (in
+full-swash units) is turned back into m/s with the *nominal* winch's full-swash speed, so the
+scenario's true winch does not enter.
 :class:`StepperPolicy` wraps it as a ``predict`` policy, and tests score it against the compiled
 loop.
 """
@@ -27,8 +28,8 @@ import numpy as np
 import baselines
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import PRESSURE_SCALE_PA, observation_names
-from baselines.causal_loop import EST_SIZE, CausalLaw, causal_update
 from ahc_env.sensors.mru import MRU_PRESETS
+from baselines.causal_loop import EST_SIZE, CausalLaw, causal_update
 from baselines.qp import qp_workspace_nb
 
 #: Observation components the stepper reads (the newest frame), in the order :func:`_step_rows` takes them.
@@ -193,7 +194,7 @@ def residual_stepper(residual: dict[str, Any], config: AHCConfig, n: int, who: s
     when the correction is restricted to a motion sensor that not every episode of ``config`` has."""
     spec = check_residual(residual, who)
     mru = spec.get("mru")
-    if mru is not None and any(unit != MRU_PRESETS[mru] for unit in episode_sensors(config)):
+    if mru is not None and sensor_matches(mru, config) != {True}:
         raise ValueError(f"{who}: residual mru {mru!r}: the correction is for that motion sensor alone, so every "
                          f"training episode must have it (env_kwargs mru, or randomize mru: [{mru}])")
     return CausalStepper(baselines.make(spec["base"]), config, n)
@@ -202,6 +203,12 @@ def residual_stepper(residual: dict[str, Any], config: AHCConfig, n: int, who: s
 def episode_sensors(config: AHCConfig) -> tuple[Any, ...]:
     """The motion sensors the episodes of ``config`` are drawn with (``randomize``'s choices, else its ``mru``)."""
     return tuple((config.choices or {}).get("mru", ())) or (config.mru,)
+
+
+def sensor_matches(mru: str, config: AHCConfig) -> set[bool]:
+    """For each motion sensor the episodes of ``config`` may have, whether it is the ``mru`` preset
+    (``{True}``: all are, ``{False}``: none is, both: a mix)."""
+    return {unit == MRU_PRESETS[mru] for unit in episode_sensors(config)}
 
 
 class ResidualPolicy:
@@ -249,7 +256,7 @@ class ResidualPolicy:
         is restricted to another motion sensor (the runner asks once per batch of episodes)."""
         if self.mru is None:
             return self
-        matches = {unit == MRU_PRESETS[self.mru] for unit in episode_sensors(config)}
+        matches = sensor_matches(self.mru, config)
         if matches == {True}:
             return self
         if matches == {False}:
@@ -265,5 +272,8 @@ class ResidualPolicy:
                                                          deterministic=deterministic)
         action = residual_action(stepper.action(batch), correction, self.scale).astype(np.float32)[:, None]
         return (action if np.ndim(observation) > 1 else action[0]), (stepper, network_state)
+
+
 __all__ = ["READS", "RESIDUAL_BASES", "RESIDUAL_SENSORS", "CausalStepper", "ResidualPolicy", "StepperPolicy",
-           "check_residual", "episode_sensors", "residual_action", "residual_stepper", "stepper_state"]
+           "check_residual", "episode_sensors", "residual_action", "residual_stepper", "sensor_matches",
+           "stepper_state"]

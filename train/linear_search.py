@@ -67,7 +67,7 @@ def search(config_path: str | Path, inputs: list[str], episodes: int = 8, scored
     residual = cfg.ahc["residual"]
     if not residual:
         raise ValueError(f"--config {config_path}: the ahc-train section has no residual to search a correction for")
-    if not cfg.ahc["obs_scaling"] == "physical" or cfg.ahc["warm_start"] != "zero":
+    if cfg.ahc["obs_scaling"] != "physical" or cfg.ahc["warm_start"] != "zero":
         raise ValueError(f"--config {config_path}: the search writes a linear head on the physical scaling; the "
                          "config needs obs_scaling: physical and warm_start: zero")
     config = AHCConfig.from_kwargs(**{**cfg.env_kwargs, "episode_s": WARMUP_S + scored_s, "rope_travel_m": 1e3})
