@@ -236,6 +236,11 @@ class CausalLaw:
     lq: tuple | None = None
     mpc: tuple | None = None
 
+    def qp_size(self) -> tuple[int, int]:
+        """``(moves, constraints)`` of the MPC's QP (the placeholders' sizes for the other laws)."""
+        _, _, _, J, G, *_ = self.mpc if self.mpc is not None else empty_mpc_args()
+        return J.shape[0], G.shape[0]
+
     def constants(self) -> tuple:
         """The trailing arguments of :func:`causal_update`, from ``n_fit`` on."""
         K, Kf = self.lq if self.lq is not None else (np.zeros(4), np.zeros(max(self.horizon, 1)))

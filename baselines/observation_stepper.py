@@ -88,8 +88,7 @@ class CausalStepper:
         self.command_scale = float(config.command_scale)
         self.v_full = float(controller.nominal.max_rope_speed_m_s)
         self._constants = law.constants()
-        m = law.mpc[4].shape[0] if law.mpc is not None else 2
-        nc = law.mpc[3].shape[0] if law.mpc is not None else 1
+        nc, m = law.qp_size()
         p, n = law.order, self.n
         U, lam, active, qp_work = qp_workspace_nb(nc, m)
         self._buffers = (np.zeros((n, EST_SIZE)), np.zeros((n, p)), np.zeros((n, p)), np.zeros((n, law.window)),

@@ -215,8 +215,7 @@ def _load_agent(spec: str, trust: bool = False) -> PolicyEntry:
     if agent.residual:
         spec = check_residual(agent.residual, f"agent card {agent.path.with_suffix('.json')}")
         network = NormalizedModel(agent.model, agent.normalizer, agent.name, agent.env_kwargs, agent.knowledge)
-        entry = replace(entry, obj=ResidualPolicy(network, spec["base"], spec["scale"], agent.env_kwargs, agent.name,
-                                                  spec.get("mru")))
+        entry = replace(entry, obj=ResidualPolicy(network, env_kwargs=agent.env_kwargs, name=agent.name, **spec))
     return entry
 
 

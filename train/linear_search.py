@@ -28,8 +28,6 @@ import numpy as np
 import torch as th
 from scipy.optimize import minimize
 
-import ahc_env
-from ahc_env.agent_card import algo_class
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import observation_names
 from ahc_env.envs.episode import draw_episode
@@ -38,11 +36,9 @@ from baselines.observation_stepper import ResidualPolicy
 from eval.metrics import run_metrics
 from eval.policies import as_policy
 from eval.runners import drive
-from train.config import load_hyperparams, policy_argument
-from train.policies import actor_head, make_odd, set_policy_normalization
-from train.train import (interface_kwargs, make_train_env, physical_normalizer, portable_command, portable_source,
-                         save_agent)
-from train.warm_start import apply_warm_start
+from train.config import load_hyperparams
+from train.policies import actor_head
+from train.train import interface_kwargs, make_train_env, new_model, physical_normalizer, provenance, save_agent
 
 #: Entropy of the search's draws (episode ``i``: ``SeedSequence(SEARCH_ENTROPY, spawn_key=(i,))``).
 SEARCH_ENTROPY = 0x5EA2C4
@@ -99,21 +95,14 @@ def save(found: dict[str, Any], out: str | Path, name: str, command: str) -> Pat
     """Write the found correction as the config's policy, with its residual card."""
     cfg = found["cfg"]
     env = make_train_env(cfg, 1, 0)
-    model = algo_class("ppo")(policy_argument(cfg.policy), env, seed=0, device="cpu", verbose=0, **cfg.algo_kwargs)
-    physical = physical_normalizer(cfg.env_kwargs)
-    set_policy_normalization(model.policy, physical)
-    if cfg.ahc["odd_policy"]:
-        make_odd(model)
-    apply_warm_start(model, "zero", AHCConfig.from_kwargs(**cfg.env_kwargs))
+    model = new_model(cfg, env, 0)  # search() checked: physical scaling, the zero warm start
+    scale = physical_normalizer(cfg.env_kwargs).scale
     with th.no_grad():  # the head reads obs / scale, so the gain on it is w * scale
         head = actor_head(model)
         for c, w in zip(found["columns"], found["gains"]):
-            head.weight[0, int(c)] = float(w * physical.scale[int(c)])
-    training = {"method": "linear-search (Nelder-Mead, train/linear_search.py)", "command": portable_command(command),
-                "config": portable_source(cfg.source), "package_version": ahc_env.__version__,
-                "search": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in found.items() if k != "cfg"},
-                "obs_scales": physical.scale.tolist(), "obs_clip": physical.clip,
-                **{key: value for key, value in cfg.ahc.items() if value is not None}}
+            head.weight[0, int(c)] = float(w * scale[int(c)])
+    training = {"method": "linear-search (Nelder-Mead, train/linear_search.py)", **provenance(cfg, command),
+                "search": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in found.items() if k != "cfg"}}
     path = save_agent(model, env, Path(out) / f"{name}.zip", "ppo", cfg.env_kwargs, training)
     env.close()
     return path

@@ -292,6 +292,37 @@ class ValidationCallback(BaseCallback):
             self.on_validation(dict(row))
 
 
+def provenance(cfg: TrainConfig, command: str) -> dict[str, Any]:
+    """What a card's ``training`` records of how an agent was made from ``cfg`` by ``command``: the
+    command and config (portable), package version and git commit, the hyperparameters, the
+    library versions and the machine, the ``ahc-train`` section and the physical scales."""
+    out: dict[str, Any] = {
+        "command": portable_command(command), "config": portable_source(cfg.source),
+        "package_version": ahc_env.__version__, "git_commit": git_commit(), "hyperparams": cfg.raw,
+        "sb3": stable_baselines3.__version__, "torch": torch.__version__, "python": platform.python_version(),
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, 1 torch thread",
+        **{key: value for key, value in cfg.ahc.items() if value is not None},
+    }
+    if cfg.ahc["obs_scaling"] == "physical":
+        physical = physical_normalizer(cfg.env_kwargs)
+        out.update(obs_scales=physical.scale.tolist(), obs_clip=physical.clip)
+    return out
+
+
+def new_model(cfg: TrainConfig, env: Any, seed: int, tensorboard: str | None = None) -> Any:
+    """A fresh model of ``cfg`` on ``env``: the physical scaling in its policy, the odd actor and
+    the warm start, as the config's ``ahc-train`` section asks."""
+    model = algo_class(cfg.algo)(policy_argument(cfg.policy), env, seed=seed, device="cpu", verbose=0,
+                                 tensorboard_log=tensorboard, **cfg.algo_kwargs)
+    if cfg.ahc["obs_scaling"] == "physical":
+        set_policy_normalization(model.policy, physical_normalizer(cfg.env_kwargs))
+    if cfg.ahc["odd_policy"]:
+        make_odd(model)
+    if cfg.ahc["warm_start"]:
+        apply_warm_start(model, cfg.ahc["warm_start"], AHCConfig.from_kwargs(**cfg.env_kwargs))
+    return model
+
+
 def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: int | None = None, seed: int = 0,
           n_envs: int | None = None, out: str | os.PathLike[str] = "runs", name: str | None = None,
           resume: str | os.PathLike[str] | None = None, tensorboard: str | None = None, progress_bar: bool = False,
@@ -334,16 +365,8 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
     out.mkdir(parents=True, exist_ok=True)
     env = make_train_env(cfg, n_envs, seed)
     cls = algo_class(algo)
-    training: dict[str, Any] = {
-        "command": portable_command(command or f"ahc-train --algo {algo}"), "seed": seed, "n_envs": n_envs,
-        "config": portable_source(cfg.source), "package_version": ahc_env.__version__, "git_commit": git_commit(),
-        "hyperparams": cfg.raw, "sb3": stable_baselines3.__version__, "torch": torch.__version__,
-        "python": platform.python_version(), "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, 1 torch thread",
-        **{key: value for key, value in cfg.ahc.items() if value is not None},
-    }
-    physical = physical_normalizer(cfg.env_kwargs) if cfg.ahc["obs_scaling"] == "physical" else None
-    if physical is not None:
-        training.update(obs_scales=physical.scale.tolist(), obs_clip=physical.clip)
+    training: dict[str, Any] = {"seed": seed, "n_envs": n_envs,
+                                **provenance(cfg, command or f"ahc-train --algo {algo}")}
     if resume is not None:
         model = load_checkpoint(cls, resume, env)
         apply_resume_hyperparams(model, cfg)
@@ -369,14 +392,7 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
         remaining = max(total - model.num_timesteps, 0)
         reset = False
     else:
-        model = cls(policy_argument(cfg.policy), env, seed=seed, device="cpu", verbose=0, tensorboard_log=tensorboard,
-                    **cfg.algo_kwargs)
-        if physical is not None:
-            set_policy_normalization(model.policy, physical)
-        if cfg.ahc["odd_policy"]:
-            make_odd(model)
-        if cfg.ahc["warm_start"]:
-            apply_warm_start(model, cfg.ahc["warm_start"], AHCConfig.from_kwargs(**cfg.env_kwargs))
+        model = new_model(cfg, env, seed, tensorboard)
         remaining, reset = total, True
     if tensorboard and resume is not None:
         model.tensorboard_log = tensorboard
