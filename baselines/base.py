@@ -25,6 +25,7 @@ import numpy as np
 from ahc_env.envs.episode import Episode, measured_heave
 from ahc_env.plant import WinchParams, discretize
 from ahc_env.sea.record import MAX_DERIVATIVE, SampledSignal
+from ahc_env.sensors.mru import MRUParams
 
 #: Limit on every baseline's command ``|u_p|``: the authors clipped controller outputs at 200.
 COMMAND_LIMIT = 200.0
@@ -61,6 +62,10 @@ class LoopInputs:
         The reference as a non-ideal motion sensor shows it (``None``: the ideal sensor); read it
         as :attr:`measured_reference`, which is derived, so a ``dataclasses.replace`` of the
         reference cannot leave a stale copy behind.
+    sensor : MRUParams or None
+        The motion sensor fitted (``None``: the ideal one): its settings, which the operator
+        configured and a controller may design on (the causal controllers compensate its heave
+        filter, :mod:`ahc_env.sensors.compensation`), never its noise record.
 
     The reference as the motion sensor shows it at the plant instants,
     :attr:`measured_reference` (shape (3, n + 1)): row 0
@@ -80,6 +85,7 @@ class LoopInputs:
     noise: np.ndarray
     plant: WinchParams
     sensor_reference: np.ndarray | None = None
+    sensor: MRUParams | None = None
 
     def __post_init__(self) -> None:
         if self.sensor_reference is not None and self.sensor_reference.shape != (3, self.t_s.size):
@@ -134,7 +140,7 @@ def bare_reference(net_heave: SampledSignal, dt_s: float, duration_s: float) -> 
 def loop_inputs(net_heave: SampledSignal, plant: WinchParams, dt_s: float, duration_s: float,
                 disturbance: np.ndarray | None = None, noise: np.ndarray | None = None,
                 setpoint: np.ndarray | None = None, reference: np.ndarray | None = None,
-                measured: np.ndarray | None = None) -> LoopInputs:
+                measured: np.ndarray | None = None, sensor: MRUParams | None = None) -> LoopInputs:
     """Sample a net-heave record (and optional disturbance, noise, setpoint) at the plant step.
 
     Parameters
@@ -156,6 +162,8 @@ def loop_inputs(net_heave: SampledSignal, plant: WinchParams, dt_s: float, durat
         What the motion sensor shows at the plant instants ``k dt_s``: heave (m), heave rate
         (m/s), acceleration (m/s^2), as :func:`ahc_env.envs.episode.measured_heave` returns
         them; it becomes ``measured_reference``. ``None``: the ideal sensor, the exact signals.
+    sensor : MRUParams, optional
+        The unit that measured them (:attr:`LoopInputs.sensor`); only with ``measured``.
     """
     n = int(round(duration_s / dt_s))
     t = np.arange(n + 1) * dt_s
@@ -191,7 +199,13 @@ def loop_inputs(net_heave: SampledSignal, plant: WinchParams, dt_s: float, durat
         if offset:
             measured_reference[0] += sp
     return LoopInputs(dt_s, t, -reference[0] + sp, reference, sp,
-                      take("disturbance", disturbance, n), take("noise", noise, n + 1), plant, measured_reference)
+                      take("disturbance", disturbance, n), take("noise", noise, n + 1), plant, measured_reference,
+                      sensor if measured is not None else None)
+
+
+def episode_sensor(episode: Episode) -> MRUParams | None:
+    """The episode's motion sensor (``None``: the ideal one)."""
+    return episode.mru_output.params if episode.mru_output is not None else None
 
 
 def episode_loop_inputs(episode: Episode, sim_dt: float, duration_s: float,
@@ -204,7 +218,7 @@ def episode_loop_inputs(episode: Episode, sim_dt: float, duration_s: float,
     """
     return loop_inputs(episode.net_heave, episode.winch, sim_dt, duration_s,
                        episode.disturbance, episode.noise, setpoint,
-                       measured=episode_measured(episode, sim_dt, duration_s))
+                       measured=episode_measured(episode, sim_dt, duration_s), sensor=episode_sensor(episode))
 
 
 def episode_measured(episode: Episode, dt_s: float, duration_s: float) -> np.ndarray | None:

@@ -27,6 +27,7 @@ import numpy as np
 
 from ahc_env.numba_intrinsics import monotonic_ns
 from ahc_env.plant import step_inplace_nb
+from ahc_env.sensors.compensation import compensate_heave
 from baselines.base import LoopHistory, LoopInputs, simulated_plant
 from baselines.qp import qp_workspace_nb, solve_qp_nb
 from ahc_env.sensors.predictor import ar_forecast_nb, ar_refit_nb, ar_update_nb
@@ -220,7 +221,9 @@ class CausalLaw:
     command units). The predictor fits after ``n_fit`` samples and refits every ``refit_every``
     (0: never) on the last ``window``, AR ``order``, forecasting ``horizon`` steps. ``kalman``:
     the rope-length filter gain (0: the encoder alone); ``lq``: ``(K, Kf)``; ``mpc``: the condensed
-    QP's ``(Fx, Fr, r_w, J, G, Gt, h0, hx)`` (see :mod:`baselines.mpc`).
+    QP's ``(Fx, Fr, r_w, J, G, Gt, h0, hx)`` (see :mod:`baselines.mpc`). ``mru_band_rad_s``: band
+    edge of the compensation of the fitted MRU's heave filter (0: none), applied by
+    :func:`run_causal` to the samples the law reads.
     """
 
     law: int
@@ -235,6 +238,7 @@ class CausalLaw:
     kalman: float = 0.0
     lq: tuple | None = None
     mpc: tuple | None = None
+    mru_band_rad_s: float = 0.0
 
     def qp_size(self) -> tuple[int, int]:
         """``(moves, constraints)`` of the MPC's QP (the placeholders' sizes for the other laws)."""
@@ -250,6 +254,29 @@ class CausalLaw:
                 np.ascontiguousarray(Kf), *mpc)
 
 
+def check_band(band_rad_s: float) -> None:
+    """Raise ``ValueError`` unless ``mru_band_rad_s`` is finite and >= 0 (0: no compensation)."""
+    if not (np.isfinite(band_rad_s) and band_rad_s >= 0):
+        raise ValueError(f"mru_band_rad_s must be finite and >= 0 rad/s (0: no compensation), got {band_rad_s!r}")
+
+
+def compensated_measurement(inputs: LoopInputs, steps_per: int, band_rad_s: float) -> np.ndarray:
+    """``inputs.measured_reference`` as a law sampling it every ``steps_per`` plant steps sees it
+    with the fitted MRU's heave filter compensated (:func:`ahc_env.sensors.compensation.compensate_heave`
+    on those samples, each held over its control period); as it is for the ideal sensor or
+    ``band_rad_s`` 0."""
+    ref = inputs.measured_reference
+    sensor = inputs.sensor
+    if band_rad_s == 0 or sensor is None or sensor.filter_order == 0:
+        return ref
+    idx = np.arange(0, ref.shape[1], steps_per)
+    setpoint = inputs.setpoint[idx]
+    heave = np.stack([setpoint - ref[0, idx], -ref[1, idx], -ref[2, idx]], axis=1)
+    seen = compensate_heave(heave, sensor, steps_per * inputs.dt_s, band_rad_s)
+    held = np.stack([setpoint - seen[:, 0], -seen[:, 1], -seen[:, 2]])
+    return np.ascontiguousarray(np.repeat(held, steps_per, axis=1)[:, :ref.shape[1]])
+
+
 def run_causal(law: CausalLaw, inputs: LoopInputs) -> LoopHistory:
     """Run :func:`baselines.causal_loop.causal_loop` with ``law`` on ``inputs``.
 
@@ -262,7 +289,8 @@ def run_causal(law: CausalLaw, inputs: LoopInputs) -> LoopHistory:
     solve_ns = np.zeros((n + steps_per - 1) // steps_per + 1, dtype=np.int64)
     plant_coef = simulated_plant(inputs).coef
     n_fit, refit_every, u_limit, ff, kf_gain, K, Kf, *mpc_args = law.constants()
-    fits = causal_loop(law.law, steps_per, np.ascontiguousarray(inputs.measured_reference), inputs.setpoint,
+    measured = compensated_measurement(inputs, steps_per, law.mru_band_rad_s)
+    fits = causal_loop(law.law, steps_per, np.ascontiguousarray(measured), inputs.setpoint,
                        inputs.noise, inputs.disturbance, plant_coef, u_limit, ff, n_fit, refit_every,
                        np.zeros(law.order), np.zeros(law.window), int(law.horizon), float(inputs.dt_s), kf_gain,
                        K, Kf, *mpc_args, command, swash, rope, solve_ns)
@@ -270,4 +298,4 @@ def run_causal(law: CausalLaw, inputs: LoopInputs) -> LoopHistory:
                        {"control_time_s": solve_ns * 1e-9, "ar_fits": np.array([fits])})
 
 
-__all__ = ["LAW_FF_PD", "LAW_LQG", "LAW_MPC", "EST_SIZE", "CausalLaw", "causal_update", "causal_loop", "ff_pd_law", "empty_mpc_args", "check_finite_inputs", "run_causal"]
+__all__ = ["check_band", "compensated_measurement", "LAW_FF_PD", "LAW_LQG", "LAW_MPC", "EST_SIZE", "CausalLaw", "causal_update", "causal_loop", "ff_pd_law", "empty_mpc_args", "check_finite_inputs", "run_causal"]

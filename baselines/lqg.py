@@ -34,8 +34,9 @@ import numpy as np
 import scipy.linalg
 
 from ahc_env.plant import WinchParams, discretize
+from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S
 from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
-from baselines.causal_loop import LAW_LQG, CausalLaw, run_causal
+from baselines.causal_loop import LAW_LQG, CausalLaw, check_band, run_causal
 from baselines.ff_pd import FFPDConfig, ff_pd_gains
 
 #: Pressure scale of the design coordinates, Pa.
@@ -60,6 +61,9 @@ class LQGConfig:
         Kalman measurement noise: the rope-length encoder, m.
     odometer_std_m : float
         Kalman process noise: error of the integrated rope speed per control period, m.
+    mru_band_rad_s : float
+        Band edge of the compensation of the fitted MRU's heave filter, rad/s
+        (:mod:`ahc_env.sensors.compensation`); 0 feeds the MRU's output as it is.
     """
 
     control_dt: float = 0.05
@@ -73,6 +77,7 @@ class LQGConfig:
     encoder_std_m: float = 0.05
     odometer_std_m: float = 1e-5
     command_limit: float = COMMAND_LIMIT
+    mru_band_rad_s: float = DEFAULT_BAND_RAD_S
 
     def __post_init__(self):
         for name in ("control_dt", "q", "rho", "fit_s", "refit_s", "window_s", "command_limit", "encoder_std_m",
@@ -80,6 +85,7 @@ class LQGConfig:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        check_band(self.mru_band_rad_s)
         if self.preview_steps < 1 or self.order < 1:
             raise ValueError("preview_steps and order must be >= 1")
         if self.window_s < self.fit_s:
@@ -153,7 +159,7 @@ class LQGController(Controller):
         """The law as :func:`baselines.causal_loop.causal_update` runs it."""
         c = self.config
         return CausalLaw(LAW_LQG, self.ff, c.control_dt, c.command_limit, kalman=self.kf_gain, lq=(self.K, self.Kf),
-                         **self.predictor_args(c.preview_steps))
+                         mru_band_rad_s=c.mru_band_rad_s, **self.predictor_args(c.preview_steps))
 
     def run(self, inputs: LoopInputs) -> LoopHistory:
         return run_causal(self.causal_law(), inputs)

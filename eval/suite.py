@@ -30,7 +30,7 @@ import numpy as np
 
 from ahc_env.envs.episode import Episode
 from ahc_env.metrics import SCORED_S
-from baselines.base import LoopInputs, bare_reference, episode_measured, loop_inputs
+from baselines.base import LoopInputs, bare_reference, episode_measured, episode_sensor, loop_inputs
 from eval.parallel import Worker, can_fork
 from eval.policies import PolicyEntry, resolve_policy
 from eval.preflight import resolve_policies
@@ -67,7 +67,7 @@ class ReferenceCache:
         n = int(round(duration_s / dt_s))
         return loop_inputs(episode.net_heave, episode.winch, dt_s, duration_s, episode.disturbance,
                            episode.noise, episode.setpoint, reference=self.reference(episode, dt_s, n),
-                           measured=episode_measured(episode, dt_s, duration_s))
+                           measured=episode_measured(episode, dt_s, duration_s), sensor=episode_sensor(episode))
 
 
 def resolve_scenarios(names: Iterable[str] | None = None, **overrides: Any) -> list[Scenario]:

@@ -11,7 +11,8 @@ manner of ``tests/test_truth_model.py``:
 2. **What the compiled loops receive.** The loops' entry points are wrapped to record their
    arguments; every argument is compared with the true heave and its derivatives (none may
    equal any of them for a causal controller) and the reference argument with the signal the
-   sensor shows (bit for bit).
+   sensor shows (bit for bit), for ff-pd, lqg and mpc-predict after the compensation of its
+   heave filter (:func:`baselines.causal_loop.compensated_measurement`), which reads only it.
 
 With the ideal sensor nothing may change: the measured reference is the exact signal bit for bit
 and the histories equal those of the reference path.
@@ -33,7 +34,9 @@ import baselines.closed_loop
 import baselines.mpc
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.episode import draw_episode, measured_heave
+from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S
 from baselines.base import LoopInputs, episode_loop_inputs, loop_inputs
+from baselines.causal_loop import compensated_measurement
 from baselines.oracle import OracleConfig, OracleController
 from baselines.smc import finite_difference_derivatives
 
@@ -49,6 +52,8 @@ CAUSAL = [n for n in baselines.NAMES if baselines.make(n).knowledge == "causal"]
 # loop is still covered by the reads of the truth, check 1).
 LOOP_CAUSAL = ["pd", "lqi", "mpc-causal", "smc-fd", "ff-pd", "lqg", "mpc-predict"]
 LOOP_PREVIEW = ["mpc", "mpc-tuned", "smc", "smc-eq37"]
+# The causal controllers that compensate the fitted MRU's heave filter before their law reads it.
+COMPENSATING = ["ff-pd", "lqg", "mpc-predict"]
 
 
 def _config(mru: str, setpoint: bool = False) -> AHCConfig:
@@ -158,8 +163,12 @@ def test_causal_loops_never_receive_the_true_heave(name, realistic, recorder):
             for row in truth:
                 assert not _contains(value, row), f"{name}: {fname} argument {key!r} is the true heave"
         ref = np.asarray(args[REFERENCE_ARG[fname]])
-        expected = (finite_difference_derivatives(inputs.measured_reference[0], inputs.dt_s, 0.1)
-                    if name == "smc-fd" else inputs.measured_reference[0])
+        if name == "smc-fd":
+            expected = finite_difference_derivatives(inputs.measured_reference[0], inputs.dt_s, 0.1)
+        elif name in COMPENSATING:
+            expected = compensated_measurement(inputs, inputs.steps_per(0.05), DEFAULT_BAND_RAD_S)[0]
+        else:
+            expected = inputs.measured_reference[0]
         got = ref if ref.ndim == expected.ndim else ref[0]
         assert np.array_equal(got, expected), f"{name} does not track the measured heave"
 

@@ -84,6 +84,8 @@ def interface_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
         out["preview"] = c.preview
     if c.obs_history != 1:
         out["obs_history"] = c.obs_history
+    if c.mru_band_rad_s != 0:
+        out["mru_band_rad_s"] = c.mru_band_rad_s
     return out
 
 

@@ -80,8 +80,10 @@ class AHCEnv(gym.Env):
 
     ## Rewards
     ``r = -((payload - setpoint) / sigma)^2 - command_penalty * action^2`` at the end of each
-    step, where ``payload = z_winch + zw`` and ``sigma`` is the spectral rms of ``z_winch`` in the episode's
-    sea state. The mean of the first term over an episode is ``-(rms payload / rms z_winch)^2``,
+    step, where ``payload = z_winch + zw`` with the *true* net heave ``z_winch`` (not the MRU's: under a
+    non-ideal unit the payload the observation implies is off by the sensor's error, which the
+    reward must not reward) and ``sigma`` is the spectral rms of ``z_winch`` in the episode's
+    sea state. ``info``'s ``z_winch``, ``payload`` and ``reference`` are the truth too. The mean of the first term over an episode is ``-(rms payload / rms z_winch)^2``,
     i.e. ``-(1 - heave compensation)^2``: the reward ranks policies as the study's metric does.
 
     ## Starting state
@@ -130,6 +132,11 @@ class AHCEnv(gym.Env):
       heave error in the moderate sea); or a mapping overriding fields of
       :class:`~ahc_env.sensors.MRUParams` (each documented with its source). A non-ideal unit
       makes the default ``sim_dt`` 0.01 s; its output rate may not exceed ``1 / sim_dt``.
+    - ``mru_band_rad_s``: 0 (default) shows observations 4-6 as the unit gives them; > 0 passes
+      them through the compensation of the unit's own heave filter above that band edge, rad/s
+      (:mod:`ahc_env.sensors.compensation`; 0.075 is the edge the causal controllers use): a
+      causal filter of the samples, designed on the unit's settings, which takes the filter's
+      phase lead out (the ideal unit is shown as it is). Part of an agent's interface.
     - ``obs_history``: frames of measurements in the observation (1: the current one only);
       memory for a feed-forward policy (filtering, rates), stacked inside the env so every
       framework and the leaderboard see the same input.

@@ -75,6 +75,7 @@ class AHCConfig:
     spreading_s: float | None = None
     preview: str = "true"
     obs_history: int = 1
+    mru_band_rad_s: float = 0.0
     #: Per-episode choices of ``randomize``'s list keys, parsed: name -> tuple of values.
     choices: Mapping[str, tuple[Any, ...]] | None = None
 
@@ -105,6 +106,7 @@ class AHCConfig:
         spreading_s: float | None = None,
         preview: str = "true",
         obs_history: int = 1,
+        mru_band_rad_s: float = 0.0,
     ) -> "AHCConfig":
         """Parse and validate the env's keyword arguments (ValueError names the argument)."""
         sea = sea_state_from(sea_state)
@@ -180,6 +182,7 @@ class AHCConfig:
             record_s=record, setpoint_step=setpoint_step,
             mru=sensor, spreading_s=require_spreading(spreading_s), preview=preview,
             obs_history=int(history), choices=choices,
+            mru_band_rad_s=_mru_band(mru_band_rad_s),
         )
 
     @property
@@ -191,6 +194,17 @@ class AHCConfig:
     def n_sub(self) -> int:
         """Plant steps per control step."""
         return int(round(self.control_dt / self.sim_dt))
+
+
+def _mru_band(value: Any) -> float:
+    try:
+        band = float(require_finite("mru_band_rad_s", value))
+    except (TypeError, ValueError):
+        band = -1.0
+    if not band >= 0 or isinstance(value, bool):
+        raise ValueError(f"mru_band_rad_s must be a finite band edge >= 0 rad/s (0: the MRU's output as it is; "
+                         f"ahc_env.sensors.compensation.DEFAULT_BAND_RAD_S = 0.075 the tested edge), got {value!r}")
+    return band
 
 
 def _rao(value: RaoTable | str | os.PathLike[str] | None) -> RaoTable | None:

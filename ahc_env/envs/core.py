@@ -12,7 +12,7 @@ import numba
 import numpy as np
 
 from ahc_env.envs.config import AHCConfig
-from ahc_env.envs.episode import Episode, draw_episode, plant_discretization
+from ahc_env.envs.episode import Episode, draw_episode, plant_discretization, true_heave
 from ahc_env.plant import step_row_nb
 
 #: Names of the measurement components (one frame; the preview follows the frames), in order.
@@ -39,8 +39,9 @@ PREVIEW_SCALE_M = 1.0
 PRESSURE_SCALE_PA = 4e7
 #: Bound of every observation component that is not bounded by physics (m, m/s, m/s^2 or scaled).
 SIGNAL_BOUND = 50.0
-# Layout of AHCCore.signals[i, k]: heave (value, velocity, acceleration), noise, setpoint, preview.
-_NOISE, _SETPOINT, _PREVIEW = 3, 4, 5
+# Layout of AHCCore.signals[i, k]: heave as the motion sensor shows it (value, velocity,
+# acceleration), noise, setpoint, the true heave (the reward's and info's), preview.
+_NOISE, _SETPOINT, _TRUE_HEAVE, _PREVIEW = 3, 4, 5, 6
 #: The ``info`` of every step, in the order of ``AHCCore.out[i, 3:]``.
 INFO_KEYS = ("t", "z_winch", "rope", "payload", "u", "x_p", "reference")
 
@@ -126,6 +127,7 @@ class AHCCore:
         self.signals[:, i, :3] = ep.mru
         self.signals[:, i, _NOISE] = ep.noise[:: self.config.n_sub]
         self.signals[:, i, _SETPOINT] = ep.setpoint[:: self.config.n_sub]
+        self.signals[:, i, _TRUE_HEAVE] = true_heave(ep, self.config.control_dt)
         self.signals[:, i, _PREVIEW:] = ep.preview
         self.disturbance[:, i] = ep.disturbance
         self.per_env[i] = (ep.heave_scale_m, ep.winch.max_rope_speed_m_s)
@@ -175,14 +177,15 @@ def _observe(i, x, k, u, signals, per_env, bounds, settings, obs, out):
     for j in range(_PREVIEW, signals.shape[2]):
         c = first_preview + j - _PREVIEW
         obs[i, c] = min(max(signals[kk, i, j], -bounds[c]), bounds[c])
-    # info: t, z_winch, rope, payload, u, x_p, reference
+    # info: t, z_winch, rope, payload, u, x_p, reference (the truth, as the reward sees it)
+    z_true = signals[kk, i, _TRUE_HEAVE]
     out[i, 3] = kk * settings[4]
-    out[i, 4] = z
+    out[i, 4] = z_true
     out[i, 5] = x[i, 3]
-    out[i, 6] = z + x[i, 3]
+    out[i, 6] = z_true + x[i, 3]
     out[i, 7] = u[i]
     out[i, 8] = x[i, 0]
-    out[i, 9] = setpoint - z
+    out[i, 9] = setpoint - z_true
 
 
 @numba.njit(cache=True)
@@ -201,7 +204,9 @@ def _step_all(active, x, k, u, actions, signals, disturbance, per_env, settings,
             substeps[i, s, 2] = u[i]
             step_row_nb(x, i, u[i], disturbance[kk, i, s], coef, i)
         k[i] = kk + 1
-        error = (signals[kk + 1, i, 0] + x[i, 3] - signals[kk + 1, i, _SETPOINT]) / per_env[i, 0]
+        # The true payload, not the one the motion sensor implies: under a non-ideal MRU the
+        # reward must rank policies as the leaderboard's metric does.
+        error = (signals[kk + 1, i, _TRUE_HEAVE] + x[i, 3] - signals[kk + 1, i, _SETPOINT]) / per_env[i, 0]
         out[i, 0] = -error * error - command_penalty * a * a
         out[i, 1] = 1.0 if abs(x[i, 3]) > rope_travel else 0.0
         out[i, 2] = 1.0 if k[i] >= n_steps else 0.0

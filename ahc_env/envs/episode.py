@@ -16,6 +16,7 @@ from ahc_env.envs.config import RECORD_DT_S, AHCConfig
 from ahc_env.plant import WinchDiscretization, WinchParams, discretize
 from ahc_env.sea.record import SampledSignal
 from ahc_env.sea.spectra import SeaState
+from ahc_env.sensors.compensation import compensate_heave
 from ahc_env.sensors.mru import MRUOutput, mru_measure
 from ahc_env.sensors.predictor import predicted_preview
 from ahc_env.vessel import CraneGeometry, expected_net_heave_rms, kcs_rao, simulate_vessel_motion
@@ -38,7 +39,9 @@ class Episode:
     mru : ndarray, shape (n_steps + 1, 3)
         What the motion reference unit shows at the control instants: heave (m), heave rate
         (m/s), acceleration (m/s^2). With the ideal unit (``mru="ideal"``) these are ``z_winch``
-        and its exact derivatives; otherwise the sensor model's output (:attr:`mru_output`).
+        and its exact derivatives; otherwise the sensor model's output (:attr:`mru_output`),
+        with ``mru_band_rad_s > 0`` through the compensation of its heave filter
+        (:func:`ahc_env.sensors.compensation.compensate_heave`, a causal filter on these samples).
     preview : ndarray, shape (n_steps + 1, preview_steps)
         ``z_winch`` at ``t + j preview_dt``, ``j = 1..preview_steps``, m: the true future, or with
         ``preview="predicted"`` the forecast of :func:`ahc_env.sensors.predictor.predicted_preview`
@@ -98,6 +101,8 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence) -> Episode:
     else:
         mru_output = mru_measure(z, sensor, config.episode_s, np.random.default_rng(mru_ss))
         mru = mru_output.at(t)
+        if config.mru_band_rad_s > 0:  # the policy's own filter on the samples it is shown
+            mru = compensate_heave(mru, sensor, config.control_dt, config.mru_band_rad_s)
     lead = np.arange(1, config.preview_steps + 1) * config.preview_dt
     if not config.preview_steps:
         preview = np.zeros((t.size, 0))
@@ -139,6 +144,14 @@ def _net_heave(sea: SeaState, heading: float, record_s: float, crane: CraneGeome
     motion = simulate_vessel_motion(sea, heading, record_s, np.random.default_rng(seed), rao, RECORD_DT_S, crane,
                                     spreading_s=spreading_s)
     return motion.net_heave
+
+
+def true_heave(episode: Episode, control_dt: float) -> np.ndarray:
+    """The net heave at the episode's control instants ``k control_dt``, m: the truth the reward
+    scores (:attr:`Episode.mru`'s first column for the ideal sensor, bit for bit)."""
+    if episode.mru_output is None:
+        return episode.mru[:, 0]
+    return episode.net_heave.evaluate(np.arange(episode.mru.shape[0]) * control_dt)
 
 
 def measured_heave(episode: Episode, t_s: np.ndarray) -> np.ndarray:

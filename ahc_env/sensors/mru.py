@@ -216,11 +216,15 @@ class MRUOutput:
         Heave (m), heave rate (m/s) and acceleration (m/s^2) of each sample.
     latency_s : float
         Each sample is available ``latency_s`` after the instant it describes.
+    params : MRUParams or None
+        The unit that produced them (its filter settings are what a policy may compensate,
+        :mod:`ahc_env.sensors.compensation`).
     """
 
     sample_t_s: np.ndarray
     values: np.ndarray
     latency_s: float
+    params: MRUParams | None = None
 
     def at(self, t_s: np.ndarray) -> np.ndarray:
         """What the unit shows at times ``t_s`` (the latest available sample, held), shape ``(len(t), 3)``.
@@ -291,7 +295,7 @@ def mru_measure(
     if params.accel_noise_density > 0 or params.accel_bias_m_s2 != 0:
         values += accelerometer_error(params, period, rng)[:n_out]
     values.setflags(write=False)
-    return MRUOutput(t, values, params.latency_s)
+    return MRUOutput(t, values, params.latency_s, params)
 
 
 def accelerometer_error(params: MRUParams, period_s: float, rng: np.random.Generator) -> np.ndarray:

@@ -1,0 +1,100 @@
+"""Compensation of an MRU's heave filter: its inverse, limited to the wave band.
+
+An MRU's heave, rate and acceleration are the truth through its Butterworth high-pass heave
+filter ``H(s) = s^n / A(s)`` (:mod:`ahc_env.sensors.mru`). At wave frequencies ``H`` leads by about
+``2 w_c / w`` rad: the realistic unit (``w_c`` = 2 pi / 200 s) shows a 10 s wave 0.16 s early,
+a 16 s swell 0.4 s early, and a controller that takes the output as the present heave compensates
+the wrong instant (10-16 % of the heave in the suite's MRU seas).
+
+The exact inverse ``1 / H(s) = A(s) / s^n`` undoes that but integrates ``n`` times: fed the
+double-integrated accelerometer noise, whose power lies near ``w_c``, it drifts. The compensation
+applies it only above a band edge ``w_b`` well below the waves and well above ``w_c``::
+
+    y = x + C(s) x,    C(s) = (1 / H(s) - 1) * s^n / B(s) = (A(s) - s^n) / B(s)
+
+with ``B(s)`` the denominator of the order-``n`` Butterworth high-pass at ``w_b``, the same filter
+applied to heave, rate and acceleration alike (so they stay each other's derivatives). ``C`` is
+proper and stable, ``C(0) = 0``; at ``w >> w_b``, ``1 + C(i w) -> 1 / H(i w)``, so the chain from
+the truth, ``H (1 + C)``, tends to 1 in the wave band. The default edge, ``w_b = 0.075`` rad/s
+(84 s), was chosen on the validation seeds among 0.035-0.15 rad/s (README, "Sensor-aware causal
+controllers"): lower edges let more of the noise through, higher ones correct long swell less.
+
+It is a causal filter on the samples the policy sees (each output depends only on samples up to
+it), designed from the fitted unit's filter settings, which an operator knows from its
+configuration: it reads no truth. Discretised with the bilinear transform at the sampling period.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import bilinear, lfilter, lfilter_zi
+
+from ahc_env.sensors.mru import MRUParams, butterworth_highpass
+from ahc_env.validation import require_positive
+
+#: Band edge ``w_b`` of the compensation, rad/s (84 s): see the module docstring.
+DEFAULT_BAND_RAD_S = 0.075
+
+
+def compensation_transfer(params: MRUParams, band_rad_s: float = DEFAULT_BAND_RAD_S) -> tuple[np.ndarray, np.ndarray]:
+    """The correction ``C(s) = (A(s) - s^n) / B(s)`` of the module docstring.
+
+    Parameters
+    ----------
+    params : MRUParams
+        The fitted unit (its ``filter_order`` ``n`` and corner ``w_c``). An unfiltered unit needs no
+        correction: ``C = 0``.
+    band_rad_s : float
+        Band edge ``w_b``, rad/s (> 0); it should exceed the unit's corner, or the correction
+        integrates the noise the filter is there to remove.
+
+    Returns
+    -------
+    num, den : ndarray
+        Numerator and denominator of ``C(s)``, highest power first (``scipy.signal`` convention).
+    """
+    band = require_positive("band_rad_s", band_rad_s, "rad/s")
+    n = params.filter_order
+    if n == 0:
+        return np.zeros(1), np.ones(1)
+    _, a = butterworth_highpass(n, params.corner_rad_s)
+    _, b = butterworth_highpass(n, band)
+    return a[1:].copy(), b  # A(s) - s^n: A is monic of degree n
+
+
+def compensate_heave(samples: np.ndarray, params: MRUParams, sample_dt_s: float,
+                     band_rad_s: float = DEFAULT_BAND_RAD_S) -> np.ndarray:
+    """The samples an MRU shows with its heave filter compensated, ``y = x + C x`` per column.
+
+    Parameters
+    ----------
+    samples : ndarray, shape (m, k)
+        What the unit showed at the instants ``j * sample_dt_s``, in time order (heave m, rate
+        m/s, acceleration m/s^2 as columns; any number of columns, each filtered alike).
+    params : MRUParams
+        The fitted unit; an unfiltered one returns a copy of ``samples``.
+    sample_dt_s : float
+        Sampling period, s (the policy's control period).
+    band_rad_s : float
+        Band edge ``w_b``, rad/s.
+
+    Returns
+    -------
+    ndarray, shape (m, k)
+        The compensated samples. The filter starts in the state a constant input equal to the
+        first sample leaves it in (so the correction starts at 0, without a step); its transient
+        then decays with the slowest pole of ``B``, ``w_b / 2`` (27 s at the default edge).
+    """
+    x = np.asarray(samples, dtype=float)
+    if x.ndim != 2:
+        raise ValueError(f"samples must have shape (m, k), got {x.shape}")
+    dt = require_positive("sample_dt_s", sample_dt_s, "s")
+    num, den = compensation_transfer(params, band_rad_s)
+    if params.filter_order == 0:
+        return x.copy()
+    b, a = bilinear(num, den, fs=1.0 / dt)
+    state = lfilter_zi(b, a)[:, None] * x[:1]
+    return x + lfilter(b, a, x, axis=0, zi=state)[0]
+
+
+__all__ = ["DEFAULT_BAND_RAD_S", "compensate_heave", "compensation_transfer"]
