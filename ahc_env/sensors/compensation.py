@@ -14,7 +14,8 @@ applies it only above a band edge ``w_b`` well below the waves and well above ``
 
 with ``B(s)`` the denominator of the order-``n`` Butterworth high-pass at ``w_b``, the same filter
 applied to heave, rate and acceleration alike (so they stay each other's derivatives). ``C`` is
-proper and stable, ``C(0) = 0``; at ``w >> w_b``, ``1 + C(i w) -> 1 / H(i w)``, so the chain from
+proper and stable; ``C(0) = (w_c / w_b)^n``, so the chain keeps the unit's n-fold zero at DC (a
+bias stays out of the heave). At ``w >> w_b``, ``1 + C(i w) -> 1 / H(i w)``, so the chain from
 the truth, ``H (1 + C)``, tends to 1 in the wave band. The default edge, ``w_b = 0.075`` rad/s
 (84 s), was chosen on the validation seeds among 0.035-0.15 rad/s (README, "Sensor-aware causal
 controllers"): lower edges let more of the noise through, higher ones correct long swell less.

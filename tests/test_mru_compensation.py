@@ -1,0 +1,142 @@
+"""The compensation of an MRU's heave filter (``ahc_env.sensors.compensation``), the causal
+controllers and the env that use it, and the env's reward on the true heave under a real sensor.
+
+Checked against closed forms (the filter's design transfer, ``scipy.signal``'s frequency
+response and simulation) and against the truth the episode holds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy import signal
+
+import baselines
+from ahc_env.envs.config import AHCConfig
+from ahc_env.envs.core import AHCCore
+from ahc_env.envs.episode import draw_episode, true_heave
+from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S, compensate_heave, compensation_transfer
+from ahc_env.sensors.mru import MRU_PRESETS, butterworth_highpass, heave_transfer
+from baselines.ff_pd import FFPDConfig, FFPDController
+from baselines.observation_stepper import StepperPolicy
+from eval.policies import as_policy, resolve_policy
+from eval.runners import run_controller, run_learned
+from eval.scenarios import get_scenario
+from eval.suite import prepare
+
+REALISTIC = MRU_PRESETS["realistic"]
+
+
+@pytest.mark.parametrize("order", [2, 3, 4])
+def test_compensated_chain_is_one_in_the_wave_band_and_the_correction_vanishes_at_dc(order):
+    """``H (1 + C)`` from the truth to the compensated output: within 1.5 % (magnitude and phase
+    together) of 1 for waves of 4-6 s and about half or less of the error of ``H`` alone (up to 16 %) to 16 s,
+    where the band edge's own lead starts to show; ``C`` is stable,
+    ``C(0) = (w_c / w_b)^n``, so the chain keeps the unit's n-fold zero at DC (a bias stays out)."""
+    unit = dataclasses.replace(REALISTIC, filter_order=order)
+    num, den = compensation_transfer(unit)
+    assert np.all(np.roots(den).real < 0)
+    assert np.polyval(num, 0.0) / np.polyval(den, 0.0) == pytest.approx((unit.corner_rad_s / DEFAULT_BAND_RAD_S) ** order)
+    w = 2 * np.pi / np.array([4.0, 6.0, 9.0, 12.0, 16.0])
+    _, c = signal.freqs(num, den, worN=w)
+    h = heave_transfer(unit, w, 2)  # the acceleration channel: H itself
+    chain = np.abs(h * (1 + c) - 1)
+    assert np.all(chain[:2] < 0.015)  # 4-6 s
+    assert np.all(chain < 0.55 * np.abs(h - 1))
+    assert np.abs(h[-1] - 1) > 0.1
+    assert heave_transfer(unit, np.array([0.0]), 2)[0] == 0
+
+
+def test_compensation_takes_the_filter_lead_out_of_a_filtered_sine():
+    """A 12 s wave as the unit shows it in steady state (``H(i w)`` applied to the truth's heave,
+    rate and acceleration, the closed form ``tests/test_mru.py`` checks against ``scipy.signal``):
+    after the compensation's own start-up the heave follows the truth to 4 % of its amplitude
+    where the unit's output is 12 % off, and rate and acceleration the same."""
+    dt, w = 0.05, 2 * np.pi / 12.0
+    t = np.arange(0, 600.0, dt)
+    h = heave_transfer(REALISTIC, np.array([w]), 2)[0]
+    phasor = np.exp(1j * w * t)
+    truth = np.column_stack([np.imag(phasor), np.imag(1j * w * phasor), np.imag(-w**2 * phasor)])
+    shown = np.column_stack([np.imag(h * phasor), np.imag(1j * w * h * phasor), np.imag(-w**2 * h * phasor)])
+    comp = compensate_heave(shown, REALISTIC, dt)
+    keep = t > 200.0
+    amplitude = np.array([1.0, w, w**2])
+    raw = np.max(np.abs(shown[keep] - truth[keep]), axis=0) / amplitude
+    fixed = np.max(np.abs(comp[keep] - truth[keep]), axis=0) / amplitude
+    assert np.all(raw > 0.1)
+    assert np.all(fixed < 0.04)
+
+
+def test_compensation_is_causal_and_leaves_the_ideal_unit_alone():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(400, 3))
+    y = compensate_heave(x, REALISTIC, 0.05)
+    x2 = x.copy()
+    x2[250:] = rng.normal(size=(150, 3))  # a different future
+    np.testing.assert_array_equal(compensate_heave(x2, REALISTIC, 0.05)[:250], y[:250])
+    np.testing.assert_array_equal(compensate_heave(x, MRU_PRESETS["ideal"], 0.05), x)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan")])
+def test_bad_band_is_refused_by_name(bad):
+    with pytest.raises(ValueError, match="band_rad_s"):
+        compensation_transfer(REALISTIC, bad)
+    with pytest.raises(ValueError, match="mru_band_rad_s"):
+        FFPDConfig(mru_band_rad_s=-abs(bad) - 1.0 if bad == bad else bad)
+    if bad != 0.0:
+        with pytest.raises(ValueError, match="mru_band_rad_s"):
+            AHCConfig.from_kwargs(mru="realistic", mru_band_rad_s=bad)
+
+
+def test_env_shows_the_compensated_samples_and_rewards_the_true_payload():
+    """With ``mru_band_rad_s`` the observation's heave columns are ``compensate_heave`` of what
+    the unit shows at the control instants; the reward and ``info`` use the true net heave under
+    any sensor (under the ideal one that is the observed heave, bit for bit)."""
+    kwargs = dict(sea_state="moderate", episode_s=20.0, mru="realistic", rope_travel_m=1e3)
+    raw = draw_episode(AHCConfig.from_kwargs(**kwargs), np.random.SeedSequence(7))
+    config = AHCConfig.from_kwargs(**kwargs, mru_band_rad_s=DEFAULT_BAND_RAD_S)
+    comp = draw_episode(config, np.random.SeedSequence(7))
+    np.testing.assert_array_equal(comp.mru, compensate_heave(raw.mru, REALISTIC, 0.05))
+    truth = true_heave(comp, 0.05)
+    np.testing.assert_array_equal(truth, comp.net_heave.evaluate(np.arange(comp.mru.shape[0]) * 0.05))
+    assert np.max(np.abs(truth - raw.mru[:, 0])) > 1e-3
+
+    core = AHCCore(config, 1)
+    core.load_episode(0, comp)
+    np.testing.assert_array_equal(core.obs[0, 4:7], comp.mru[0].astype(np.float32))
+    for k in range(5):
+        core.step(np.array([0.1 * (-1) ** k]))
+        info = core.info(0)
+        assert info["z_winch"] == truth[k + 1]
+        expected = -((truth[k + 1] + info["rope"]) / comp.heave_scale_m) ** 2 - config.command_penalty * 0.01
+        assert core.reward[0] == pytest.approx(expected, rel=1e-12)
+
+    ideal = AHCConfig.from_kwargs(sea_state="moderate", episode_s=20.0, mru_band_rad_s=DEFAULT_BAND_RAD_S)
+    ep = draw_episode(ideal, np.random.SeedSequence(7))
+    assert ep.mru_output is None
+    np.testing.assert_array_equal(true_heave(ep, 0.05), ep.mru[:, 0])
+
+
+@pytest.fixture(scope="module")
+def mru_run():
+    """mru-moderate, 60 s warm-up + 200 s scored."""
+    return prepare([get_scenario("mru-moderate")], seed=0, scored_s=200.0)[0]
+
+
+def test_compensating_controllers_score_higher_under_the_realistic_mru(mru_run):
+    """The band-limited inverse takes most of the heave filter's lead out: ff-pd gains more than
+    2 points on the moderate sea under the realistic unit (README: 89 to 94 %)."""
+    on = run_controller(resolve_policy("ff-pd"), mru_run).metrics["heave_compensation_pct"]
+    off = run_controller(as_policy(FFPDController(FFPDConfig(mru_band_rad_s=0.0))), mru_run)
+    assert on > off.metrics["heave_compensation_pct"] + 2.0
+
+
+def test_stepped_from_the_compensated_observation_scores_as_the_compiled_loop(mru_run):
+    """The env's compensation and the compiled loop's are the same filter on the same samples:
+    ff-pd stepped from ``mru_band_rad_s`` observations scores as ``ff-pd`` itself."""
+    compiled = run_controller(resolve_policy("ff-pd"), mru_run).metrics["heave_compensation_pct"]
+    policy = as_policy(StepperPolicy(baselines.make("ff-pd"), {"mru_band_rad_s": DEFAULT_BAND_RAD_S}))
+    stepped = run_learned(policy, [mru_run])[0].metrics["heave_compensation_pct"]
+    assert stepped == pytest.approx(compiled, abs=1e-6)
