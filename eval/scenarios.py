@@ -120,7 +120,7 @@ def _build() -> dict[str, Scenario]:
         Scenario("swell", "swell Hs 2.5 m, Tp 16 s, 135 deg, realistic MRU",
                  {"sea_state": {"Hs": 2.5, "Tp": 16.0}, "mru": "realistic"}),
         Scenario("short-crested", "moderate, short-crested (cos-2s spreading, s 10), realistic MRU",
-                 {"sea_state": "moderate", "spreading_s": 10.0, "mru": "realistic"}),
+                 {"sea_state": "moderate", "spreading_s": 10.0, "mru": "realistic"}, version=2),
         Scenario("beam-saturation", "Hs 5 m, Tp 10.5 s, 100 deg: roll drives the swash to its stops",
                  {"sea_state": {"Hs": 5.0, "Tp": 10.5}, "heading_deg": 100.0}),
         Scenario("rough-beam", "rough, beam sea (90 deg)", {"sea_state": "rough", "heading_deg": 90.0}),

@@ -41,8 +41,17 @@ def test_spreading_preserves_the_elevation_and_its_variance():
     rao = kcs_rao()
     long = simulate_vessel_motion(SEA, 135.0, 2000.0, np.random.default_rng(5), rao, 0.1)
     short = simulate_vessel_motion(SEA, 135.0, 2000.0, np.random.default_rng(5), rao, 0.1, spreading_s=10.0)
-    # Each component keeps its amplitude, phase and frequency: the elevation is unchanged...
-    np.testing.assert_allclose(short.wave.samples, long.wave.samples, atol=1e-12)
+    # Each component keeps its amplitude and phase; its frequency is synthesised on the record's
+    # grid (eq. 3's jitter removed), so the record wraps without a jump, as a SampledSignal's
+    # periodic interpolation assumes: no glitch in the derivatives at t = 0...
+    assert abs(short.wave.samples[-1] - short.wave.samples[0]) > 0  # ...periodic over K + 1 samples
+    assert abs(long.wave.samples[-1] - long.wave.samples[0]) > 0.1  # the exact jittered sum does not wrap
+    t = np.arange(0.0, 200.0, 0.05)
+    for signal in (short.net_heave, short.heave, short.roll):
+        for order in (1, 2):
+            values = signal.evaluate(t, order)
+            assert np.max(np.abs(values[:20])) < 4 * np.std(values)
+    np.testing.assert_allclose(np.var(short.wave.samples), np.var(long.wave.samples), rtol=0.02)
     w = np.linspace(1e-3, 6.0, 200001)
     assert np.var(short.wave.samples) == pytest.approx(spectral_moment(w, SEA.spectrum(w)), rel=0.1)
     # ...while the motions follow the directional spectrum's expectation.
@@ -60,10 +69,13 @@ def test_reduces_to_long_crested_as_s_grows():
     assert gaps[-1] < 1e-6 * long_rms
     long = simulate_vessel_motion(SEA, 135.0, 1000.0, np.random.default_rng(2), rao, 0.1)
     narrow = simulate_vessel_motion(SEA, 135.0, 1000.0, np.random.default_rng(2), rao, 0.1, spreading_s=1e7)
-    # Away from the record's ends (where the study's FFT route wraps around) the two agree.
+    # The same components (amplitudes, phases), the spread one on the record's frequency grid
+    # (without eq. 3's jitter, so that it wraps): the same sea to within the jitter's effect.
     inner = slice(2000, 8000)
     diff = narrow.net_heave.samples[inner] - long.net_heave.samples[inner]
-    assert np.std(diff) < 2e-3 * np.std(long.net_heave.samples)
+    assert np.std(narrow.net_heave.samples) == pytest.approx(np.std(long.net_heave.samples), rel=0.15)
+    assert np.corrcoef(narrow.net_heave.samples[inner], long.net_heave.samples[inner])[0, 1] > 0.5
+    assert np.std(diff) < np.std(long.net_heave.samples)
 
 
 def test_env_option_keeps_the_default_and_changes_only_the_sea():

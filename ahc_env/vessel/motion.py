@@ -207,9 +207,19 @@ def short_crested_motion(
             h[dof][sel] = at[dof]
     h["net_heave"] = crane.net_heave_transfer(h["heave"], h["roll"], h["pitch"])
 
+    # Synthesised on the frequency grid of the record's period: eq. 3's jitter makes a record
+    # that does not wrap, and a SampledSignal is periodic over its K + 1 samples, so the jump at
+    # the wrap came out as a glitch at t = 0 (7 m/s, 170 m/s^2 in the derivatives at moderate)
+    # that an MRU compensator rings on for minutes. The long-crested path is periodic over the
+    # same K + 1 samples (the RAO applied by FFT). The transfers stay those of the jittered
+    # frequencies.
+    n_samples = grid_size(2 * np.pi / components.d_omega_rad_s, dt_s) + 1
+    d_omega = 2 * np.pi / (n_samples * dt_s)
+    grid = np.rint(w / d_omega) * d_omega
+
     def record(transfer: np.ndarray | None) -> SampledSignal:
         c = components.amplitude_m * (1.0 if transfer is None else transfer)
-        comp = WaveComponents(w, np.abs(c), components.phase_rad + np.angle(c), components.d_omega_rad_s)
+        comp = WaveComponents(grid, np.abs(c), components.phase_rad + np.angle(c), components.d_omega_rad_s)
         return SampledSignal(synthesize_elevation(comp, dt_s), dt_s)
 
     return VesselMotion(wave=record(None), **{dof: record(h[dof]) for dof in h})
