@@ -13,7 +13,7 @@ from ahc_env.envs.episode import draw_episode
 from ahc_env.sea.spectra import SEA_STATES, spectral_moment
 from ahc_env.sea.spreading import cos2s_density, cos2s_normalisation, direction_bins, draw_directions
 from ahc_env.vessel import expected_net_heave_rms, kcs_rao, simulate_vessel_motion
-from ahc_env.vessel.motion import expected_short_crested_rms
+from ahc_env.vessel.motion import expected_short_crested_rms, vessel_motion
 
 SEA = SEA_STATES["moderate"]
 
@@ -69,13 +69,14 @@ def test_reduces_to_long_crested_as_s_grows():
     assert gaps[-1] < 1e-6 * long_rms
     long = simulate_vessel_motion(SEA, 135.0, 1000.0, np.random.default_rng(2), rao, 0.1)
     narrow = simulate_vessel_motion(SEA, 135.0, 1000.0, np.random.default_rng(2), rao, 0.1, spreading_s=1e7)
-    # The same components (amplitudes, phases), the spread one on the record's frequency grid
-    # (without eq. 3's jitter, so that it wraps): the same sea to within the jitter's effect.
-    inner = slice(2000, 8000)
-    diff = narrow.net_heave.samples[inner] - long.net_heave.samples[inner]
+    # The spread sea is synthesised on the record's frequency grid (so that it wraps), its
+    # transfers taken at the jittered frequencies: with s -> infinity it is the long-crested FFT
+    # route (RAOs at the grid's frequencies) applied to its own elevation, to the RAOs' change
+    # over half a frequency bin.
+    via_fft = vessel_motion(narrow.wave.samples, 0.1, rao, 135.0)
+    diff = narrow.net_heave.samples - via_fft.net_heave.samples
+    assert np.std(diff) < 0.03 * np.std(via_fft.net_heave.samples)
     assert np.std(narrow.net_heave.samples) == pytest.approx(np.std(long.net_heave.samples), rel=0.15)
-    assert np.corrcoef(narrow.net_heave.samples[inner], long.net_heave.samples[inner])[0, 1] > 0.5
-    assert np.std(diff) < np.std(long.net_heave.samples)
 
 
 def test_env_option_keeps_the_default_and_changes_only_the_sea():

@@ -28,7 +28,8 @@ SCORED_S = 10.0
 def test_suite_v2_is_v1_plus_six():
     assert SUITE_VERSION == 2
     assert PAPER_SCENARIOS == V1 and HARD_SCENARIOS == V2 and SUITE == V1 + V2
-    assert all(SCENARIOS[n].version == 1 for n in SUITE)
+    # v1's 15 unchanged; short-crested's records were re-synthesised in 0.3 (they wrap smoothly)
+    assert {n: SCENARIOS[n].version for n in SUITE if SCENARIOS[n].version != 1} == {"short-crested": 2}
     # v1's conditions as they were: the paper's sea, the ideal sensor, long-crested waves.
     for name in V1:
         config = SCENARIOS[name].config(SCORED_S)

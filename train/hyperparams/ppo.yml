@@ -12,6 +12,10 @@ AHC-v0:
     control_dt: 0.05
     episode_s: 100.0
     command_penalty: 0.0
+    # The observation's MRU heave, rate and acceleration with the unit's heave filter compensated
+    # (ahc_env.sensors.compensation, the edge the causal controllers use); the ideal sensor is
+    # shown as it is. Part of the agent's interface: ahc-eval builds its env with it.
+    mru_band_rad_s: 0.075
     # Every condition of the suite, drawn per episode: seas past the paper's three, headings all
     # round, payloads, setpoint steps in half the episodes, encoder noise, the realistic MRU and
     # short-crested seas. A choice listed twice is drawn twice as often: the sensing mix leans

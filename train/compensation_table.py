@@ -1,5 +1,5 @@
 """The README's table of the causal controllers with and without the compensation of the MRU's
-heave filter: ``python -m eval.compensation_table [--seeds 2] [--scored-s 300]``.
+heave filter: ``python -m train.compensation_table [--seeds 2] [--scored-s 300]``.
 
 ``ff-pd``, ``lqg`` and ``mpc-predict`` under the realistic MRU, fed the unit's output as it is
 (``mru_band_rad_s`` 0) and compensated (the default edge), on the *validation* seeds of
