@@ -254,12 +254,6 @@ class CausalLaw:
                 np.ascontiguousarray(Kf), *mpc)
 
 
-def check_band(band_rad_s: float) -> None:
-    """Raise ``ValueError`` unless ``mru_band_rad_s`` is finite and >= 0 (0: no compensation)."""
-    if not (np.isfinite(band_rad_s) and band_rad_s >= 0):
-        raise ValueError(f"mru_band_rad_s must be finite and >= 0 rad/s (0: no compensation), got {band_rad_s!r}")
-
-
 def compensated_measurement(inputs: LoopInputs, steps_per: int, band_rad_s: float) -> np.ndarray:
     """``inputs.measured_reference`` as a law sampling it every ``steps_per`` plant steps sees it
     with the fitted MRU's heave filter compensated (:func:`ahc_env.sensors.compensation.compensate_heave`
@@ -298,4 +292,4 @@ def run_causal(law: CausalLaw, inputs: LoopInputs) -> LoopHistory:
                        {"control_time_s": solve_ns * 1e-9, "ar_fits": np.array([fits])})
 
 
-__all__ = ["check_band", "compensated_measurement", "LAW_FF_PD", "LAW_LQG", "LAW_MPC", "EST_SIZE", "CausalLaw", "causal_update", "causal_loop", "ff_pd_law", "empty_mpc_args", "check_finite_inputs", "run_causal"]
+__all__ = ["compensated_measurement", "LAW_FF_PD", "LAW_LQG", "LAW_MPC", "EST_SIZE", "CausalLaw", "causal_update", "causal_loop", "ff_pd_law", "empty_mpc_args", "check_finite_inputs", "run_causal"]

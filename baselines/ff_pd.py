@@ -26,8 +26,8 @@ import numpy as np
 
 from ahc_env.plant import WinchParams
 from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
-from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S
-from baselines.causal_loop import LAW_FF_PD, CausalLaw, check_band, run_causal
+from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S, require_band_edge
+from baselines.causal_loop import LAW_FF_PD, CausalLaw, run_causal
 
 
 @dataclass(frozen=True)
@@ -47,7 +47,7 @@ class FFPDConfig:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
-        check_band(self.mru_band_rad_s)
+        require_band_edge("mru_band_rad_s", self.mru_band_rad_s)
 
 
 def ff_pd_gains(config: FFPDConfig = FFPDConfig(), nominal: WinchParams = WinchParams()) -> np.ndarray:

@@ -34,9 +34,9 @@ import numpy as np
 import scipy.linalg
 
 from ahc_env.plant import WinchParams, discretize
-from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S
+from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S, require_band_edge
 from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
-from baselines.causal_loop import LAW_LQG, CausalLaw, check_band, run_causal
+from baselines.causal_loop import LAW_LQG, CausalLaw, run_causal
 from baselines.ff_pd import FFPDConfig, ff_pd_gains
 
 #: Pressure scale of the design coordinates, Pa.
@@ -85,7 +85,7 @@ class LQGConfig:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
-        check_band(self.mru_band_rad_s)
+        require_band_edge("mru_band_rad_s", self.mru_band_rad_s)
         if self.preview_steps < 1 or self.order < 1:
             raise ValueError("preview_steps and order must be >= 1")
         if self.window_s < self.fit_s:

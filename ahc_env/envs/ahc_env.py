@@ -80,10 +80,11 @@ class AHCEnv(gym.Env):
 
     ## Rewards
     ``r = -((payload - setpoint) / sigma)^2 - command_penalty * action^2`` at the end of each
-    step, where ``payload = z_winch + zw`` with the *true* net heave ``z_winch`` (not the MRU's: under a
-    non-ideal unit the payload the observation implies is off by the sensor's error, which the
-    reward must not reward) and ``sigma`` is the spectral rms of ``z_winch`` in the episode's
-    sea state. ``info``'s ``z_winch``, ``payload`` and ``reference`` are the truth too. The mean of the first term over an episode is ``-(rms payload / rms z_winch)^2``,
+    step, where ``payload = z_winch + zw`` with the *true* net heave ``z_winch`` (not the MRU's:
+    under a non-ideal unit the payload the observation implies is off by the sensor's error, which
+    the reward must not reward) and ``sigma`` is the spectral rms of ``z_winch`` in the episode's
+    sea state; ``info``'s ``z_winch``, ``payload`` and ``reference`` are the truth too. The mean of
+    the first term over an episode is ``-(rms payload / rms z_winch)^2``,
     i.e. ``-(1 - heave compensation)^2``: the reward ranks policies as the study's metric does.
 
     ## Starting state

@@ -15,6 +15,7 @@ from ahc_env.plant import WinchParams
 from ahc_env.sea.noise import PAPER_DISTURBANCE, PAPER_NOISE, FlatBand
 from ahc_env.sea.spreading import require_spreading
 from ahc_env.sea.spectra import SEA_STATES, SeaState, sea_state_from
+from ahc_env.sensors.compensation import require_band_edge
 from ahc_env.sensors.mru import MRU_PRESETS, MRUParams, mru_params_from
 from ahc_env.vessel.motion import CraneGeometry
 from ahc_env.vessel.rao import RaoTable, read_rao_csv
@@ -182,7 +183,7 @@ class AHCConfig:
             record_s=record, setpoint_step=setpoint_step,
             mru=sensor, spreading_s=require_spreading(spreading_s), preview=preview,
             obs_history=int(history), choices=choices,
-            mru_band_rad_s=_mru_band(mru_band_rad_s),
+            mru_band_rad_s=require_band_edge("mru_band_rad_s", mru_band_rad_s),
         )
 
     @property
@@ -194,17 +195,6 @@ class AHCConfig:
     def n_sub(self) -> int:
         """Plant steps per control step."""
         return int(round(self.control_dt / self.sim_dt))
-
-
-def _mru_band(value: Any) -> float:
-    try:
-        band = float(require_finite("mru_band_rad_s", value))
-    except (TypeError, ValueError):
-        band = -1.0
-    if not band >= 0 or isinstance(value, bool):
-        raise ValueError(f"mru_band_rad_s must be a finite band edge >= 0 rad/s (0: the MRU's output as it is; "
-                         f"ahc_env.sensors.compensation.DEFAULT_BAND_RAD_S = 0.075 the tested edge), got {value!r}")
-    return band
 
 
 def _rao(value: RaoTable | str | os.PathLike[str] | None) -> RaoTable | None:

@@ -17,8 +17,8 @@ applied to heave, rate and acceleration alike (so they stay each other's derivat
 proper and stable; ``C(0) = (w_c / w_b)^n``, so the chain keeps the unit's n-fold zero at DC (a
 bias stays out of the heave). At ``w >> w_b``, ``1 + C(i w) -> 1 / H(i w)``, so the chain from
 the truth, ``H (1 + C)``, tends to 1 in the wave band. The default edge, ``w_b = 0.075`` rad/s
-(84 s), was chosen on the validation seeds among 0.035-0.15 rad/s (README, "Sensor-aware causal
-controllers"): lower edges let more of the noise through, higher ones correct long swell less.
+(84 s), was chosen on the validation seeds among 0.035-0.15 rad/s (README, "Baselines", "Designed
+on the nominal sensor"): lower edges let more of the noise through, higher ones correct long swell less.
 
 It is a causal filter on the samples the policy sees (each output depends only on samples up to
 it), designed from the fitted unit's filter settings, which an operator knows from its
@@ -26,6 +26,8 @@ configuration: it reads no truth. Discretised with the bilinear transform at the
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from scipy.signal import bilinear, lfilter, lfilter_zi
@@ -35,6 +37,21 @@ from ahc_env.validation import require_positive
 
 #: Band edge ``w_b`` of the compensation, rad/s (84 s): see the module docstring.
 DEFAULT_BAND_RAD_S = 0.075
+
+
+def require_band_edge(name: str, value: object) -> float:
+    """``value`` as a band edge setting, rad/s: finite and >= 0, 0 meaning no compensation.
+
+    ValueError names ``name`` and the allowed values (booleans and non-numbers included).
+    """
+    try:
+        band = float(value) if not isinstance(value, bool) else math.nan
+    except (TypeError, ValueError):
+        band = math.nan
+    if not (math.isfinite(band) and band >= 0):
+        raise ValueError(f"{name} must be a finite band edge >= 0 rad/s (0: the MRU's output as it is; "
+                         f"{DEFAULT_BAND_RAD_S} the causal controllers' edge), got {value!r}")
+    return band
 
 
 def compensation_transfer(params: MRUParams, band_rad_s: float = DEFAULT_BAND_RAD_S) -> tuple[np.ndarray, np.ndarray]:
@@ -98,4 +115,4 @@ def compensate_heave(samples: np.ndarray, params: MRUParams, sample_dt_s: float,
     return x + lfilter(b, a, x, axis=0, zi=state)[0]
 
 
-__all__ = ["DEFAULT_BAND_RAD_S", "compensate_heave", "compensation_transfer"]
+__all__ = ["DEFAULT_BAND_RAD_S", "compensate_heave", "compensation_transfer", "require_band_edge"]
