@@ -23,6 +23,7 @@ import numpy as np
 
 import baselines
 from ahc_env.envs.episode import measured_heave
+from ahc_env.sensors.compensation import compensate_heave
 from ahc_env.sensors.predictor import ARPredictor, ar_refit_nb, ar_update_nb, forecast_errors
 from baselines.base import episode_loop_inputs
 from eval.scenarios import HARD_SCENARIOS, SEA_STATE_SCENARIOS, get_scenario
@@ -90,16 +91,20 @@ def main() -> None:
 def forecast_table() -> None:
     """Markdown table of the predictor's rms forecast error (% of the signal's rms).
 
-    The predictor forecasts what it is fed, the motion sensor's heave (the exact net heave under
-    the ideal sensor); the error is that of its own signal, so under the realistic MRU the
-    sensor's error comes on top (see ``python -m eval.sensor_table``).
+    The predictor forecasts what it is fed: the motion sensor's heave (the exact net heave under
+    the ideal sensor), under a real MRU compensated for its heave filter as the causal controllers
+    compensate it (:func:`ahc_env.sensors.compensation.compensate_heave`); the error is that of
+    its own signal, so the sensor's remaining error comes on top (``python -m eval.sensor_table``).
     """
     print("| scenario | " + " | ".join(f"{h:g} s" for h in FORECAST_HORIZONS_S) + " |")
     print("|---|" + "---:|" * len(FORECAST_HORIZONS_S))
     for name in SEA_STATE_SCENARIOS + HARD_SCENARIOS:
         scenario = get_scenario(name)
         episode = scenario.episode(0)
-        z = measured_heave(episode, np.arange(0.0, scenario.window()[1], 0.05))[:, 0]
+        z = measured_heave(episode, np.arange(0.0, scenario.window()[1], 0.05))
+        if episode.mru_output is not None:
+            z = compensate_heave(z, episode.mru_output.params, 0.05)
+        z = z[:, 0]
         err = forecast_errors(z, 0.05, 600, FORECAST_HORIZONS_S)
         print(f"| {name} | " + " | ".join(f"{100 * err[h]:.2g}" for h in FORECAST_HORIZONS_S) + " |")
 
