@@ -16,7 +16,9 @@ with ``B(s)`` the denominator of the order-``n`` Butterworth high-pass at ``w_b`
 applied to heave, rate and acceleration alike (so they stay each other's derivatives). ``C`` is
 proper and stable; ``C(0) = (w_c / w_b)^n``, so the chain keeps the unit's n-fold zero at DC (a
 bias stays out of the heave). At ``w >> w_b``, ``1 + C(i w) -> 1 / H(i w)``, so the chain from
-the truth, ``H (1 + C)``, tends to 1 in the wave band. The default edge, ``w_b = 0.075`` rad/s
+the truth, ``H (1 + C)``, tends to 1 in the wave band; near the edge it overshoots (1.57 at
+0.075-0.1 rad/s for the realistic unit, 60-85 s periods, where waves carry little energy but the
+unit's noise some). The default edge, ``w_b = 0.075`` rad/s
 (84 s), was chosen on the validation seeds among 0.035-0.15 rad/s (README, "Baselines", "Designed
 on the nominal sensor"): lower edges let more of the noise through, higher ones correct long swell less.
 
