@@ -84,7 +84,7 @@ def test_bad_band_is_refused_by_name(bad):
     with pytest.raises(ValueError, match="band_rad_s"):
         compensation_transfer(REALISTIC, bad)
     with pytest.raises(ValueError, match="mru_band_rad_s"):
-        FFPDConfig(mru_band_rad_s=-abs(bad) - 1.0 if bad == bad else bad)
+        FFPDConfig(mru_band_rad_s=bad if bad != 0.0 else -1.0)  # 0 is allowed there: no compensation
     if bad != 0.0:
         with pytest.raises(ValueError, match="mru_band_rad_s"):
             AHCConfig.from_kwargs(mru="realistic", mru_band_rad_s=bad)
