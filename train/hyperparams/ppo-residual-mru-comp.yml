@@ -1,11 +1,12 @@
 # ppo-residual-mru.yml with the observation's MRU compensated (mru_band_rad_s 0.075): the stepped
 # mpc-predict base then reads what the compiled mpc-predict reads, so the agent starts at the
 # strongest causal controller under the realistic MRU and learns a correction on top of it.
-# ahc-train --algo ppo --config train/hyperparams/ppo-residual-mru-comp.yml --timesteps 500000 --name ppo-residual-mru-comp --out runs/ppo-residual-mru-comp
+# ahc-train --algo ppo --config train/hyperparams/ppo-residual-mru-comp.yml --name ppo-residual --seeds 0,1,2 --out runs/ppo-residual
+# (500k steps, about 5 minutes a seed here; validation under the MRU levels off at 375k-400k)
 # (README "Tried for the saturating seas" has what it gave.)
 AHC-v0:
   n_envs: 16
-  n_timesteps: !!float 1.5e6
+  n_timesteps: !!float 5e5
   policy: 'MlpPolicy'
   normalize: false
   env_wrapper: train.wrappers.AbsErrorReward
