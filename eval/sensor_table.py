@@ -1,8 +1,13 @@
-"""The README's table of the realistic MRU's heave error: ``python -m eval.sensor_table``.
+"""The README's tables of the realistic MRU: ``python -m eval.sensor_table [--bound]``.
 
 The realistic preset's heave error (rms over the scored window 60-1060 s, control instants every
 10 ms) on evaluation seeds 0-4 (``--seeds``), in the paper's seas, a 16 s swell and a
 short-crested sea, against the specification it cites (:mod:`ahc_env.sensors.accuracy`).
+
+``--bound``: in each suite scenario with a non-ideal MRU, the heave compensation of a payload
+that follows the measured heave exactly (:func:`ahc_env.sensors.accuracy.follower_bound_pct`),
+as the unit shows it and through the compensation of its heave filter, at the causal
+controllers' 20 Hz, mean over evaluation seeds 0-9 (``--seeds``).
 """
 
 from __future__ import annotations
@@ -14,8 +19,9 @@ import numpy as np
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.episode import draw_episode
 from ahc_env.metrics import SCORE_WINDOW_S
-from ahc_env.sensors.accuracy import heave_error, heave_spec_m
-from eval.scenarios import eval_seed
+from ahc_env.sensors.accuracy import follower_bound_pct, heave_error, heave_spec_m
+from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S
+from eval.scenarios import SCENARIOS, eval_seed
 
 #: The conditions of the README table (label, env keyword arguments).
 TABLE_CONDITIONS: tuple[tuple[str, dict], ...] = (
@@ -34,11 +40,35 @@ def evaluation_config(mru: object = "realistic", **env_kwargs: object) -> AHCCon
                                  record_s=10000.0, **env_kwargs)
 
 
+def follower_bounds(scenario: str, seeds: int, band_rad_s: float) -> np.ndarray:
+    """:func:`follower_bound_pct` of ``scenario`` on evaluation seeds ``0..seeds-1``, with the MRU's
+    output compensated at ``band_rad_s`` (0: as the unit shows it), %."""
+    sc = SCENARIOS[scenario]
+    config = sc.config(mru_band_rad_s=band_rad_s)
+    return np.array([follower_bound_pct(sc.episode(s, config=config), config.control_dt, sc.window())
+                     for s in range(seeds)])
+
+
+def print_bounds(seeds: int) -> None:
+    print(f"| scenario | as the unit shows it | compensated (band edge {DEFAULT_BAND_RAD_S} rad/s) |")
+    print("|---|---|---|")
+    for name, sc in SCENARIOS.items():
+        if sc.config(scored_s=1.0).mru.is_ideal:
+            continue
+        raw, comp = follower_bounds(name, seeds, 0.0), follower_bounds(name, seeds, DEFAULT_BAND_RAD_S)
+        print(f"| {name} | {raw.mean():.2f} | {comp.mean():.2f} ({comp.min():.2f}-{comp.max():.2f}) |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--seeds", type=int, default=None, help="evaluation seeds 0..N-1 (5; with --bound 10)")
     parser.add_argument("--mru", default="realistic")
+    parser.add_argument("--bound", action="store_true", help="the perfect follower's score per MRU scenario")
     args = parser.parse_args()
+    if args.bound:
+        print_bounds(args.seeds or 10)
+        return
+    args.seeds = args.seeds or 5
     print("| sea (135 deg) | rms z_winch (m) | heave error rms (cm), mean (range) | spec (cm) | within spec "
           "| heave-rate error rms (cm/s) |")
     print("|---|---|---|---|---|---|")

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ahc_env.envs.episode import Episode
-from ahc_env.metrics import SCORE_WINDOW_S
+from ahc_env.envs.episode import Episode, true_heave
+from ahc_env.metrics import SCORE_WINDOW_S, heave_compensation_pct, window_mask
 
 #: Vendor accuracy "5 cm or 5 %, whichever is larger" (Kongsberg Seatex MRU 5 class): the
 #: percentage is read here as of the significant heave, 4 rms (the vendors' figure is a
@@ -58,3 +58,19 @@ def heave_error(episode: Episode, control_dt: float,
         return math.sqrt(float(np.mean(x**2)))
 
     return HeaveError(rms(episode.mru[inside, 0] - truth), rms(truth), rms(episode.mru[inside, 1] - rate))
+
+
+def follower_bound_pct(episode: Episode, control_dt: float, window_s: tuple[float, float] = SCORE_WINDOW_S) -> float:
+    """Heave compensation of a payload that follows the episode's measured heave exactly, %.
+
+    A winch that cancels what the sensor shows, ``-mru[:, 0]``, at every control instant leaves
+    the payload moving by the sensor's error, ``z - mru[:, 0]``. A causal controller that takes
+    the measurement for the truth cannot do better (it only loses to its own tracking error);
+    beating it takes an estimate of the truth better than the measurement. 100 for the ideal
+    sensor. Scored as the leaderboard scores (:func:`ahc_env.metrics.heave_compensation_pct`,
+    control instants inside the half-open ``window_s``, s).
+    """
+    t = np.arange(episode.mru.shape[0]) * control_dt
+    inside = window_mask(t, window_s)
+    truth = true_heave(episode, control_dt)[inside]
+    return heave_compensation_pct(truth, truth - episode.mru[inside, 0])
