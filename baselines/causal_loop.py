@@ -222,8 +222,8 @@ class CausalLaw:
     (0: never) on the last ``window``, AR ``order``, forecasting ``horizon`` steps. ``kalman``:
     the rope-length filter gain (0: the encoder alone); ``lq``: ``(K, Kf)``; ``mpc``: the condensed
     QP's ``(Fx, Fr, r_w, J, G, Gt, h0, hx)`` (see :mod:`baselines.mpc`). ``mru_band_rad_s``: band
-    edge of the compensation of the fitted MRU's heave filter (0: none), applied by
-    :func:`run_causal` to the samples the law reads.
+    edge of the compensation of the fitted MRU's heave filter (0: none), ``mru_gain_window_s`` its
+    in-band gain's window (0: none), applied by :func:`run_causal` to the samples the law reads.
     """
 
     law: int
@@ -239,6 +239,7 @@ class CausalLaw:
     lq: tuple | None = None
     mpc: tuple | None = None
     mru_band_rad_s: float = 0.0
+    mru_gain_window_s: float = 0.0
 
     def qp_size(self) -> tuple[int, int]:
         """``(moves, constraints)`` of the MPC's QP (the placeholders' sizes for the other laws)."""
@@ -254,7 +255,8 @@ class CausalLaw:
                 np.ascontiguousarray(Kf), *mpc)
 
 
-def compensated_measurement(inputs: LoopInputs, steps_per: int, band_rad_s: float) -> np.ndarray:
+def compensated_measurement(inputs: LoopInputs, steps_per: int, band_rad_s: float,
+                            gain_window_s: float = 0.0) -> np.ndarray:
     """``inputs.measured_reference`` as a law sampling it every ``steps_per`` plant steps sees it
     with the fitted MRU's heave filter compensated (:func:`ahc_env.sensors.compensation.compensate_heave`
     on those samples, each held over its control period); as it is for the ideal sensor or
@@ -266,7 +268,7 @@ def compensated_measurement(inputs: LoopInputs, steps_per: int, band_rad_s: floa
     idx = np.arange(0, ref.shape[1], steps_per)
     setpoint = inputs.setpoint[idx]
     heave = np.stack([setpoint - ref[0, idx], -ref[1, idx], -ref[2, idx]], axis=1)
-    seen = compensate_heave(heave, sensor, steps_per * inputs.dt_s, band_rad_s)
+    seen = compensate_heave(heave, sensor, steps_per * inputs.dt_s, band_rad_s, gain_window_s)
     held = np.stack([setpoint - seen[:, 0], -seen[:, 1], -seen[:, 2]])
     return np.ascontiguousarray(np.repeat(held, steps_per, axis=1)[:, :ref.shape[1]])
 
@@ -283,7 +285,7 @@ def run_causal(law: CausalLaw, inputs: LoopInputs) -> LoopHistory:
     solve_ns = np.zeros((n + steps_per - 1) // steps_per + 1, dtype=np.int64)
     plant_coef = simulated_plant(inputs).coef
     n_fit, refit_every, u_limit, ff, kf_gain, K, Kf, *mpc_args = law.constants()
-    measured = compensated_measurement(inputs, steps_per, law.mru_band_rad_s)
+    measured = compensated_measurement(inputs, steps_per, law.mru_band_rad_s, law.mru_gain_window_s)
     fits = causal_loop(law.law, steps_per, np.ascontiguousarray(measured), inputs.setpoint,
                        inputs.noise, inputs.disturbance, plant_coef, u_limit, ff, n_fit, refit_every,
                        np.zeros(law.order), np.zeros(law.window), int(law.horizon), float(inputs.dt_s), kf_gain,

@@ -26,7 +26,7 @@ import numpy as np
 
 from ahc_env.plant import WinchParams
 from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
-from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S, require_band_edge
+from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S, DEFAULT_GAIN_WINDOW_S, require_band_edge, require_gain_window
 from baselines.causal_loop import LAW_FF_PD, CausalLaw, run_causal
 
 
@@ -34,13 +34,15 @@ from baselines.causal_loop import LAW_FF_PD, CausalLaw, run_causal
 class FFPDConfig:
     """Design choices of ``ff-pd``: control period (s), closed-loop ``wn`` (rad/s) and damping,
     command limit, and the band edge (rad/s) of the compensation of the fitted MRU's heave filter
-    (:mod:`ahc_env.sensors.compensation`; 0 feeds the MRU's output as it is)."""
+    (:mod:`ahc_env.sensors.compensation`; 0 feeds the MRU's output as it is) and the window (s) of
+    its in-band gain correction (0: none)."""
 
     control_dt: float = 0.05
     wn_rad_s: float = 2.0
     zeta: float = 0.7
     command_limit: float = COMMAND_LIMIT
     mru_band_rad_s: float = DEFAULT_BAND_RAD_S
+    mru_gain_window_s: float = DEFAULT_GAIN_WINDOW_S
 
     def __post_init__(self):
         for name in ("control_dt", "wn_rad_s", "zeta", "command_limit"):
@@ -48,6 +50,7 @@ class FFPDConfig:
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
         require_band_edge("mru_band_rad_s", self.mru_band_rad_s)
+        require_gain_window("mru_gain_window_s", self.mru_gain_window_s)
 
 
 def ff_pd_gains(config: FFPDConfig = FFPDConfig(), nominal: WinchParams = WinchParams()) -> np.ndarray:
@@ -74,7 +77,8 @@ class FFPDController(Controller):
     def causal_law(self) -> CausalLaw:
         """The law as :func:`baselines.causal_loop.causal_update` runs it."""
         return CausalLaw(LAW_FF_PD, self.gains, self.config.control_dt, self.config.command_limit,
-                         mru_band_rad_s=self.config.mru_band_rad_s)
+                         mru_band_rad_s=self.config.mru_band_rad_s,
+                         mru_gain_window_s=self.config.mru_gain_window_s)
 
     def run(self, inputs: LoopInputs) -> LoopHistory:
         return run_causal(self.causal_law(), inputs)

@@ -34,7 +34,7 @@ import numpy as np
 import scipy.linalg
 
 from ahc_env.plant import WinchParams, discretize
-from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S, require_band_edge
+from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S, DEFAULT_GAIN_WINDOW_S, require_band_edge, require_gain_window
 from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
 from baselines.causal_loop import LAW_LQG, CausalLaw, run_causal
 from baselines.ff_pd import FFPDConfig, ff_pd_gains
@@ -64,6 +64,8 @@ class LQGConfig:
     mru_band_rad_s : float
         Band edge of the compensation of the fitted MRU's heave filter, rad/s
         (:mod:`ahc_env.sensors.compensation`); 0 feeds the MRU's output as it is.
+    mru_gain_window_s : float
+        Window of the compensation's in-band gain correction, s (0: none).
     """
 
     control_dt: float = 0.05
@@ -78,6 +80,7 @@ class LQGConfig:
     odometer_std_m: float = 1e-5
     command_limit: float = COMMAND_LIMIT
     mru_band_rad_s: float = DEFAULT_BAND_RAD_S
+    mru_gain_window_s: float = DEFAULT_GAIN_WINDOW_S
 
     def __post_init__(self):
         for name in ("control_dt", "q", "rho", "fit_s", "refit_s", "window_s", "command_limit", "encoder_std_m",
@@ -86,6 +89,7 @@ class LQGConfig:
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
         require_band_edge("mru_band_rad_s", self.mru_band_rad_s)
+        require_gain_window("mru_gain_window_s", self.mru_gain_window_s)
         if self.preview_steps < 1 or self.order < 1:
             raise ValueError("preview_steps and order must be >= 1")
         if self.window_s < self.fit_s:
@@ -159,7 +163,8 @@ class LQGController(Controller):
         """The law as :func:`baselines.causal_loop.causal_update` runs it."""
         c = self.config
         return CausalLaw(LAW_LQG, self.ff, c.control_dt, c.command_limit, kalman=self.kf_gain, lq=(self.K, self.Kf),
-                         mru_band_rad_s=c.mru_band_rad_s, **self.predictor_args(c.preview_steps))
+                         mru_band_rad_s=c.mru_band_rad_s, mru_gain_window_s=c.mru_gain_window_s,
+                         **self.predictor_args(c.preview_steps))
 
     def run(self, inputs: LoopInputs) -> LoopHistory:
         return run_causal(self.causal_law(), inputs)

@@ -63,6 +63,7 @@ class MPCPredictController(Controller):
         return CausalLaw(LAW_MPC, self.ff, c.Ts, c.command_limit, n_fit=e.samples(e.fit_s),
                          refit_every=e.samples(e.refit_s), order=e.order, window=e.samples(e.window_s),
                          horizon=c.Np, kalman=self.kf_gain, mru_band_rad_s=e.mru_band_rad_s,
+                         mru_gain_window_s=e.mru_gain_window_s,
                          mpc=(qp.Fx, qp.Fr, qp.r_weight, qp.J, qp.G, qp.Gt, qp.h0, qp.hx))
 
     def run(self, inputs: LoopInputs) -> LoopHistory:

@@ -17,7 +17,8 @@ import baselines
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import AHCCore
 from ahc_env.envs.episode import draw_episode, true_heave
-from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S, compensate_heave, compensation_transfer
+from ahc_env.sensors.compensation import (DEFAULT_BAND_RAD_S, DEFAULT_GAIN_WINDOW_S, chain_gain, compensate_heave,
+                                          compensation_transfer, in_band_gain)
 from ahc_env.sensors.mru import MRU_PRESETS, butterworth_highpass, heave_transfer
 from baselines.ff_pd import FFPDConfig, FFPDController
 from baselines.observation_stepper import StepperPolicy
@@ -137,29 +138,36 @@ def test_stepped_from_the_compensated_observation_scores_as_the_compiled_loop(mr
     """The env's compensation and the compiled loop's are the same filter on the same samples:
     ff-pd stepped from ``mru_band_rad_s`` observations scores as ``ff-pd`` itself."""
     compiled = run_controller(resolve_policy("ff-pd"), mru_run).metrics["heave_compensation_pct"]
-    policy = as_policy(StepperPolicy(baselines.make("ff-pd"), {"mru_band_rad_s": DEFAULT_BAND_RAD_S}))
+    policy = as_policy(StepperPolicy(baselines.make("ff-pd"), {"mru_band_rad_s": DEFAULT_BAND_RAD_S,
+                                                                "mru_gain_window_s": DEFAULT_GAIN_WINDOW_S}))
     stepped = run_learned(policy, [mru_run])[0].metrics["heave_compensation_pct"]
     assert stepped == pytest.approx(compiled, abs=1e-6)
 
 
 def test_follower_bound_is_the_sensor_error_and_bounds_the_causal_controllers(mru_run):
     """The perfect follower's score is 100 (1 - rms(z - mru) / rms(z)) over the scored window,
-    100 for the ideal sensor; under the realistic unit the compensating mpc-predict, which takes
-    the compensated heave for the truth, ends within a point below it (README: they sit at it)."""
+    100 for the ideal sensor. Under the realistic unit the compensation raises it, its in-band
+    gain more; the compensating mpc-predict, which takes the compensated heave for the truth,
+    ends within a point below it (README: the causal controllers sit at it)."""
     from ahc_env.sensors.accuracy import follower_bound_pct
 
     sc = get_scenario("mru-moderate")
-    config = sc.config(200.0, mru_band_rad_s=DEFAULT_BAND_RAD_S)
+    window = sc.window(200.0)
+
+    def bound(**interface):
+        config = sc.config(200.0, **interface)
+        return follower_bound_pct(sc.episode(0, config=config), config.control_dt, window), config
+
+    chain, config = bound(mru_band_rad_s=DEFAULT_BAND_RAD_S)
     ep = sc.episode(0, config=config)
     t = np.arange(ep.mru.shape[0]) * config.control_dt
     inside = (t >= 60.0 - 1e-9) & (t < 260.0 - 1e-9)
     z = ep.net_heave.evaluate(t[inside])
     direct = 100.0 * (1.0 - np.sqrt(np.mean((z - ep.mru[inside, 0]) ** 2)) / np.sqrt(np.mean(z ** 2)))
-    bound = follower_bound_pct(ep, config.control_dt, sc.window(200.0))
-    assert bound == pytest.approx(direct, abs=1e-9)
-    raw = sc.config(200.0)
-    assert follower_bound_pct(sc.episode(0, config=raw), raw.control_dt, sc.window(200.0)) < bound - 2.0
+    assert chain == pytest.approx(direct, abs=1e-9)
+    gain, _ = bound(mru_band_rad_s=DEFAULT_BAND_RAD_S, mru_gain_window_s=DEFAULT_GAIN_WINDOW_S)
+    assert bound()[0] < chain - 2.0 and gain > chain + 0.3
     ideal = get_scenario("moderate")
-    assert follower_bound_pct(ideal.episode(0, 200.0), 0.05, ideal.window(200.0)) == pytest.approx(100.0, abs=1e-9)
+    assert follower_bound_pct(ideal.episode(0, 200.0), 0.05, window) == pytest.approx(100.0, abs=1e-9)
     mpc = run_controller(resolve_policy("mpc-predict"), mru_run).metrics["heave_compensation_pct"]
-    assert bound - 1.0 < mpc < bound + 0.1
+    assert gain - 1.0 < mpc < gain + 0.1

@@ -1,10 +1,11 @@
 """The README's table of the causal controllers with and without the compensation of the MRU's
-heave filter: ``python -m train.compensation_table [--seeds 2] [--scored-s 300]``.
+heave filter: ``python -m train.compensation_table [--seeds 2] [--scored-s 300] [--gain-window 30]``.
 
 ``ff-pd``, ``lqg`` and ``mpc-predict`` under the realistic MRU, fed the unit's output as it is
-(``mru_band_rad_s`` 0) and compensated (the default edge), on the *validation* seeds of
-``ahc-train`` (:func:`train.train.validation_seed`), never the leaderboard's: the edge was chosen
-on them. Heave compensation %, mean over the seeds, scored after the 60 s warm-up at the 1 ms step.
+(``mru_band_rad_s`` 0), compensated (the default edge, no in-band gain) and compensated with the
+in-band gain correction (``--gain-window``, s), on the *validation* seeds of ``ahc-train``
+(:func:`train.train.validation_seed`), never the leaderboard's: the edge and the window were
+chosen on them. Heave compensation %, mean over the seeds, scored after the 60 s warm-up at the 1 ms step.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.episode import draw_episode
 from ahc_env.metrics import WARMUP_S, score_window
-from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S
+from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S, DEFAULT_GAIN_WINDOW_S
 from baselines.base import Controller, episode_loop_inputs
 from baselines.ff_pd import FFPDConfig, FFPDController
 from baselines.lqg import LQGConfig, LQGController
@@ -33,20 +34,23 @@ TABLE_CONDITIONS: tuple[tuple[str, dict], ...] = (
 )
 
 
-def controllers(band_rad_s: float) -> dict[str, Controller]:
-    """The three causal controllers with compensation edge ``band_rad_s`` (0: none)."""
-    return {"ff-pd": FFPDController(FFPDConfig(mru_band_rad_s=band_rad_s)),
-            "lqg": LQGController(LQGConfig(mru_band_rad_s=band_rad_s)),
-            "mpc-predict": MPCPredictController(estimator=LQGConfig(mru_band_rad_s=band_rad_s))}
+def controllers(band_rad_s: float, gain_window_s: float = 0.0) -> dict[str, Controller]:
+    """The three causal controllers with compensation edge ``band_rad_s`` (0: none) and in-band
+    gain window ``gain_window_s`` (0: none)."""
+    comp = {"mru_band_rad_s": band_rad_s, "mru_gain_window_s": gain_window_s}
+    return {"ff-pd": FFPDController(FFPDConfig(**comp)), "lqg": LQGController(LQGConfig(**comp)),
+            "mpc-predict": MPCPredictController(estimator=LQGConfig(**comp))}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument("--scored-s", type=float, default=300.0)
+    parser.add_argument("--gain-window", type=float, default=DEFAULT_GAIN_WINDOW_S)
     args = parser.parse_args()
-    bands = (0.0, DEFAULT_BAND_RAD_S)
+    settings = ((0.0, 0.0), (DEFAULT_BAND_RAD_S, 0.0), (DEFAULT_BAND_RAD_S, args.gain_window))
     names = list(controllers(0.0))
+    print(f"off / compensated / with the in-band gain ({args.gain_window:g} s window)")
     print("| validation condition (realistic MRU) | " + " | ".join(f"`{n}`" for n in names) + " |")
     print("|---|" + "---|" * len(names))
     for label, kwargs in TABLE_CONDITIONS:
@@ -56,12 +60,12 @@ def main() -> None:
         for i in range(args.seeds):
             episode = draw_episode(config, validation_seed(i))
             inputs = episode_loop_inputs(episode, config.sim_dt, config.episode_s)
-            for band in bands:
-                for name, ctl in controllers(band).items():
+            for setting in settings:
+                for name, ctl in controllers(*setting).items():
                     metrics = run_metrics(ctl.run(inputs), inputs.setpoint, score_window(args.scored_s),
                                           episode.winch.swash_limit, keep_plot=False)[0]
-                    scores.setdefault((name, band), []).append(metrics["heave_compensation_pct"])
-        cells = [" / ".join(f"{np.mean(scores[(n, b)]):.2f}" for b in bands) for n in names]
+                    scores.setdefault((name, setting), []).append(metrics["heave_compensation_pct"])
+        cells = [" / ".join(f"{np.mean(scores[(n, s)]):.2f}" for s in settings) for n in names]
         print(f"| {label} | " + " | ".join(cells) + " |", flush=True)
 
 

@@ -86,6 +86,8 @@ def interface_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
         out["obs_history"] = c.obs_history
     if c.mru_band_rad_s != 0:
         out["mru_band_rad_s"] = c.mru_band_rad_s
+    if c.mru_gain_window_s != 0:
+        out["mru_gain_window_s"] = c.mru_gain_window_s
     return out
 
 

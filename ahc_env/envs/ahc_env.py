@@ -138,6 +138,9 @@ class AHCEnv(gym.Env):
       (:mod:`ahc_env.sensors.compensation`; 0.075 is the edge the causal controllers use): a
       causal filter of the samples, designed on the unit's settings, which takes the filter's
       phase lead out (the ideal unit is shown as it is). Part of an agent's interface.
+    - ``mru_gain_window_s``: with ``mru_band_rad_s`` > 0, also divides them by the compensated
+      chain's in-band gain at the heave's mean frequency over an exponential window of this
+      length, s (0, default: not; 30 is the causal controllers' window). Part of an agent's interface.
     - ``obs_history``: frames of measurements in the observation (1: the current one only);
       memory for a feed-forward policy (filtering, rates), stacked inside the env so every
       framework and the leaderboard see the same input.

@@ -15,7 +15,7 @@ from ahc_env.plant import WinchParams
 from ahc_env.sea.noise import PAPER_DISTURBANCE, PAPER_NOISE, FlatBand
 from ahc_env.sea.spreading import require_spreading
 from ahc_env.sea.spectra import SEA_STATES, SeaState, sea_state_from
-from ahc_env.sensors.compensation import require_band_edge
+from ahc_env.sensors.compensation import require_band_edge, require_gain_window
 from ahc_env.sensors.mru import MRU_PRESETS, MRUParams, mru_params_from
 from ahc_env.vessel.motion import CraneGeometry
 from ahc_env.vessel.rao import RaoTable, read_rao_csv
@@ -77,6 +77,7 @@ class AHCConfig:
     preview: str = "true"
     obs_history: int = 1
     mru_band_rad_s: float = 0.0
+    mru_gain_window_s: float = 0.0
     #: Per-episode choices of ``randomize``'s list keys, parsed: name -> tuple of values.
     choices: Mapping[str, tuple[Any, ...]] | None = None
 
@@ -108,6 +109,7 @@ class AHCConfig:
         preview: str = "true",
         obs_history: int = 1,
         mru_band_rad_s: float = 0.0,
+        mru_gain_window_s: float = 0.0,
     ) -> "AHCConfig":
         """Parse and validate the env's keyword arguments (ValueError names the argument)."""
         sea = sea_state_from(sea_state)
@@ -172,6 +174,10 @@ class AHCConfig:
         _check_memory(episode, control, sim, preview_steps, record)
         table = _rao(rao)
         _check_heading_coverage(table, heading, randomize)
+        if require_gain_window("mru_gain_window_s", mru_gain_window_s) > 0 and not require_band_edge(
+                "mru_band_rad_s", mru_band_rad_s) > 0:
+            raise ValueError("mru_gain_window_s > 0 corrects the compensated chain's gain: it needs "
+                             f"mru_band_rad_s > 0 (the compensation), got mru_band_rad_s {mru_band_rad_s!r}")
         return cls(
             sea_state=sea, heading_deg=heading, episode_s=episode, control_dt=control, sim_dt=sim,
             disturbance=disturbance_band, noise=noise_band,
@@ -184,6 +190,7 @@ class AHCConfig:
             mru=sensor, spreading_s=require_spreading(spreading_s), preview=preview,
             obs_history=int(history), choices=choices,
             mru_band_rad_s=require_band_edge("mru_band_rad_s", mru_band_rad_s),
+            mru_gain_window_s=require_gain_window("mru_gain_window_s", mru_gain_window_s),
         )
 
     @property

@@ -40,7 +40,8 @@ class Episode:
         What the motion reference unit shows at the control instants: heave (m), heave rate
         (m/s), acceleration (m/s^2). With the ideal unit (``mru="ideal"``) these are ``z_winch``
         and its exact derivatives; otherwise the sensor model's output (:attr:`mru_output`),
-        with ``mru_band_rad_s > 0`` through the compensation of its heave filter
+        with ``mru_band_rad_s > 0`` through the compensation of its heave filter (and its in-band
+        gain with ``mru_gain_window_s > 0``)
         (:func:`ahc_env.sensors.compensation.compensate_heave`, a causal filter on these samples).
     preview : ndarray, shape (n_steps + 1, preview_steps)
         ``z_winch`` at ``t + j preview_dt``, ``j = 1..preview_steps``, m: the true future, or with
@@ -102,7 +103,7 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence) -> Episode:
         mru_output = mru_measure(z, sensor, config.episode_s, np.random.default_rng(mru_ss))
         mru = mru_output.at(t)
         if config.mru_band_rad_s > 0:  # the policy's own filter on the samples it is shown
-            mru = compensate_heave(mru, sensor, config.control_dt, config.mru_band_rad_s)
+            mru = compensate_heave(mru, sensor, config.control_dt, config.mru_band_rad_s, config.mru_gain_window_s)
     lead = np.arange(1, config.preview_steps + 1) * config.preview_dt
     if not config.preview_steps:
         preview = np.zeros((t.size, 0))

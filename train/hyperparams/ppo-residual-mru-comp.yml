@@ -1,4 +1,4 @@
-# ppo-residual-mru.yml with the observation's MRU compensated (mru_band_rad_s 0.075): the stepped
+# ppo-residual-mru.yml with the observation's MRU compensated (mru_band_rad_s 0.075, mru_gain_window_s 30): the stepped
 # mpc-predict base then reads what the compiled mpc-predict reads, so the agent starts at the
 # strongest causal controller under the realistic MRU and learns a correction on top of it.
 # ahc-train --algo ppo --config train/hyperparams/ppo-residual-mru-comp.yml --name ppo-residual --seeds 0,1,2 --out runs/ppo-residual
@@ -17,6 +17,7 @@ AHC-v0:
     # of 68.6 on the validation offset (validation seeds)
     command_scale: 20.0
     mru_band_rad_s: 0.075   # the compensation the causal controllers apply (ahc_env.sensors.compensation)
+    mru_gain_window_s: 30.0 # and its in-band gain correction, as theirs
     episode_s: 100.0
     command_penalty: 0.0
     # Every condition of the suite, drawn per episode: seas past the paper's three, headings all
