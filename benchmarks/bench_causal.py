@@ -23,7 +23,7 @@ import numpy as np
 
 import baselines
 from ahc_env.envs.episode import measured_heave
-from ahc_env.sensors.compensation import compensate_heave
+from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S, DEFAULT_GAIN_WINDOW_S, compensate_heave
 from ahc_env.sensors.predictor import ARPredictor, ar_refit_nb, ar_update_nb, forecast_errors
 from baselines.base import episode_loop_inputs
 from eval.scenarios import HARD_SCENARIOS, SEA_STATE_SCENARIOS, get_scenario
@@ -103,7 +103,7 @@ def forecast_table() -> None:
         episode = scenario.episode(0)
         z = measured_heave(episode, np.arange(0.0, scenario.window()[1], 0.05))
         if episode.mru_output is not None:
-            z = compensate_heave(z, episode.mru_output.params, 0.05)
+            z = compensate_heave(z, episode.mru_output.params, 0.05, DEFAULT_BAND_RAD_S, DEFAULT_GAIN_WINDOW_S)
         z = z[:, 0]
         err = forecast_errors(z, 0.05, 600, FORECAST_HORIZONS_S)
         print(f"| {name} | " + " | ".join(f"{100 * err[h]:.2g}" for h in FORECAST_HORIZONS_S) + " |")

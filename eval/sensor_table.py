@@ -6,8 +6,8 @@ short-crested sea, against the specification it cites (:mod:`ahc_env.sensors.acc
 
 ``--bound``: in each suite scenario with a non-ideal MRU, the heave compensation of a payload
 that follows the measured heave exactly (:func:`ahc_env.sensors.accuracy.follower_bound_pct`),
-as the unit shows it and through the compensation of its heave filter, at the causal
-controllers' 20 Hz, mean over evaluation seeds 0-9 (``--seeds``).
+as the unit shows it, through the compensation of its heave filter, and with the compensation's
+in-band gain as well, at the causal controllers' 20 Hz, mean over evaluation seeds 0-9 (``--seeds``).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.episode import draw_episode
 from ahc_env.metrics import SCORE_WINDOW_S
 from ahc_env.sensors.accuracy import follower_bound_pct, heave_error, heave_spec_m
-from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S
+from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S, DEFAULT_GAIN_WINDOW_S
 from eval.scenarios import SCENARIOS, eval_seed
 
 #: The conditions of the README table (label, env keyword arguments).
@@ -40,23 +40,30 @@ def evaluation_config(mru: object = "realistic", **env_kwargs: object) -> AHCCon
                                  record_s=10000.0, **env_kwargs)
 
 
-def follower_bounds(scenario: str, seeds: int, band_rad_s: float) -> np.ndarray:
-    """:func:`follower_bound_pct` of ``scenario`` on evaluation seeds ``0..seeds-1``, with the MRU's
-    output compensated at ``band_rad_s`` (0: as the unit shows it), %."""
+def follower_bounds(scenario: str, seeds: int, **compensation: float) -> np.ndarray:
+    """:func:`follower_bound_pct` of ``scenario`` on evaluation seeds ``0..seeds-1``, the MRU's
+    output compensated as ``compensation`` says (``mru_band_rad_s``, ``mru_gain_window_s``; none:
+    as the unit shows it), %."""
     sc = SCENARIOS[scenario]
-    config = sc.config(mru_band_rad_s=band_rad_s)
+    config = sc.config(**compensation)
     return np.array([follower_bound_pct(sc.episode(s, config=config), config.control_dt, sc.window())
                      for s in range(seeds)])
 
 
 def print_bounds(seeds: int) -> None:
-    print(f"| scenario | as the unit shows it | compensated (band edge {DEFAULT_BAND_RAD_S} rad/s) |")
-    print("|---|---|---|")
+    settings = ({}, {"mru_band_rad_s": DEFAULT_BAND_RAD_S},
+                {"mru_band_rad_s": DEFAULT_BAND_RAD_S, "mru_gain_window_s": DEFAULT_GAIN_WINDOW_S})
+    print(f"| scenario | as the unit shows it | compensated (band edge {DEFAULT_BAND_RAD_S} rad/s) "
+          f"| with the in-band gain ({DEFAULT_GAIN_WINDOW_S:g} s window) |")
+    print("|---|---|---|---|")
     for name, sc in SCENARIOS.items():
         if sc.config(scored_s=1.0).mru.is_ideal:
             continue
-        raw, comp = follower_bounds(name, seeds, 0.0), follower_bounds(name, seeds, DEFAULT_BAND_RAD_S)
-        print(f"| {name} | {raw.mean():.2f} | {comp.mean():.2f} ({comp.min():.2f}-{comp.max():.2f}) |")
+        cells = []
+        for setting in settings:
+            b = follower_bounds(name, seeds, **setting)
+            cells.append(f"{b.mean():.2f}" if not setting else f"{b.mean():.2f} ({b.min():.2f}-{b.max():.2f})")
+        print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
 
 
 def main() -> None:

@@ -91,6 +91,59 @@ def test_bad_band_is_refused_by_name(bad):
             AHCConfig.from_kwargs(mru="realistic", mru_band_rad_s=bad)
 
 
+def test_chain_gain_is_the_frequency_response_of_the_unit_and_its_compensation():
+    """``chain_gain`` against ``scipy.signal.freqs`` of ``H`` and ``1 + C``: the overshoot of the
+    module docstring, about ``a_1 b_1 / w^2`` in the wave band (6 % at a 16 s swell)."""
+    w = np.array([0.075, 0.2, 2 * np.pi / 16.0, 2 * np.pi / 9.0, 1.5])
+    num, den = compensation_transfer(REALISTIC)
+    _, c = signal.freqs(num, den, worN=w)
+    _, h = signal.freqs(*butterworth_highpass(REALISTIC.filter_order, REALISTIC.corner_rad_s), worN=w)
+    np.testing.assert_allclose(chain_gain(REALISTIC, DEFAULT_BAND_RAD_S, w), np.abs(h * (1 + c)), rtol=1e-12)
+    a1, b1 = 2 * REALISTIC.corner_rad_s, 2 * DEFAULT_BAND_RAD_S
+    assert chain_gain(REALISTIC, DEFAULT_BAND_RAD_S, w[2:3])[0] == pytest.approx(1 + a1 * b1 / w[2] ** 2, abs=3e-3)
+
+
+@pytest.mark.parametrize("period_s", [9.0, 16.0])
+def test_in_band_gain_takes_the_chain_overshoot_out_of_a_sine(period_s):
+    """A wave as the unit shows it in steady state, compensated: without the in-band gain its
+    amplitude is ``|H (1 + C)|`` of the truth's (2-6 % over), with it 1 to 0.3 %; the frequency
+    the gain reads is the wave's."""
+    dt, w = 0.05, 2 * np.pi / period_s
+    t = np.arange(0, 900.0, dt)
+    h = heave_transfer(REALISTIC, np.array([w]), 2)[0]
+    phasor = np.exp(1j * w * t)
+    shown = np.column_stack([np.imag(h * phasor), np.imag(1j * w * h * phasor), np.imag(-w**2 * h * phasor)])
+    keep = t > 400.0
+    rms = lambda x: np.sqrt(np.mean(x[keep] ** 2))  # noqa: E731
+    over = chain_gain(REALISTIC, DEFAULT_BAND_RAD_S, np.array([w]))[0]
+    assert rms(compensate_heave(shown, REALISTIC, dt)[:, 0]) * np.sqrt(2) == pytest.approx(over, rel=2e-3)
+    assert over > 1.015
+    fixed = compensate_heave(shown, REALISTIC, dt, gain_window_s=DEFAULT_GAIN_WINDOW_S)
+    assert rms(fixed[:, 0]) * np.sqrt(2) == pytest.approx(1.0, abs=3e-3)
+    gain = in_band_gain(compensate_heave(shown, REALISTIC, dt), REALISTIC, dt, DEFAULT_BAND_RAD_S, 30.0)
+    assert np.median(gain[keep]) == pytest.approx(1 / over, rel=2e-3)
+
+
+def test_in_band_gain_is_causal_and_refuses_bad_windows_by_name():
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(400, 3))
+    y = compensate_heave(x, REALISTIC, 0.05, gain_window_s=30.0)
+    x2 = x.copy()
+    x2[250:] = rng.normal(size=(150, 3))
+    np.testing.assert_array_equal(compensate_heave(x2, REALISTIC, 0.05, gain_window_s=30.0)[:250], y[:250])
+    for bad in (-1.0, float("nan"), True, "30"):
+        with pytest.raises(ValueError, match="gain_window_s"):
+            compensate_heave(x, REALISTIC, 0.05, gain_window_s=bad)
+        with pytest.raises(ValueError, match="mru_gain_window_s"):
+            FFPDConfig(mru_gain_window_s=bad)
+        with pytest.raises(ValueError, match="mru_gain_window_s"):
+            AHCConfig.from_kwargs(mru="realistic", mru_band_rad_s=DEFAULT_BAND_RAD_S, mru_gain_window_s=bad)
+    with pytest.raises(ValueError, match="needs mru_band_rad_s > 0"):
+        AHCConfig.from_kwargs(mru="realistic", mru_gain_window_s=30.0)
+    with pytest.raises(ValueError, match="heave and heave rate"):
+        compensate_heave(x[:, :1], REALISTIC, 0.05, gain_window_s=30.0)
+
+
 def test_env_shows_the_compensated_samples_and_rewards_the_true_payload():
     """With ``mru_band_rad_s`` the observation's heave columns are ``compensate_heave`` of what
     the unit shows at the control instants; the reward and ``info`` use the true net heave under

@@ -34,7 +34,7 @@ import baselines.closed_loop
 import baselines.mpc
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.episode import draw_episode, measured_heave
-from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S
+from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S, DEFAULT_GAIN_WINDOW_S
 from baselines.base import LoopInputs, episode_loop_inputs, loop_inputs
 from baselines.causal_loop import compensated_measurement
 from baselines.oracle import OracleConfig, OracleController
@@ -166,7 +166,8 @@ def test_causal_loops_never_receive_the_true_heave(name, realistic, recorder):
         if name == "smc-fd":
             expected = finite_difference_derivatives(inputs.measured_reference[0], inputs.dt_s, 0.1)
         elif name in COMPENSATING:
-            expected = compensated_measurement(inputs, inputs.steps_per(0.05), DEFAULT_BAND_RAD_S)[0]
+            expected = compensated_measurement(inputs, inputs.steps_per(0.05), DEFAULT_BAND_RAD_S,
+                                                  DEFAULT_GAIN_WINDOW_S)[0]
         else:
             expected = inputs.measured_reference[0]
         got = ref if ref.ndim == expected.ndim else ref[0]

@@ -55,10 +55,10 @@ DEFAULT_GAIN_WINDOW_S = 30.0
 def require_band_edge(name: str, value: object) -> float:
     """``value`` as a band edge setting, rad/s: finite and >= 0, 0 meaning no compensation.
 
-    ValueError names ``name`` and the allowed values (booleans and non-numbers included).
+    ValueError names ``name`` and the allowed values (booleans, text and non-numbers included).
     """
     try:
-        band = float(value) if not isinstance(value, bool) else math.nan
+        band = float(value) if not isinstance(value, (bool, str)) else math.nan
     except (TypeError, ValueError):
         band = math.nan
     if not (math.isfinite(band) and band >= 0):
@@ -70,10 +70,10 @@ def require_band_edge(name: str, value: object) -> float:
 def require_gain_window(name: str, value: object) -> float:
     """``value`` as the in-band gain's window, s: finite and >= 0, 0 meaning no gain correction.
 
-    ValueError names ``name`` and the allowed values (booleans and non-numbers included).
+    ValueError names ``name`` and the allowed values (booleans, text and non-numbers included).
     """
     try:
-        window = float(value) if not isinstance(value, bool) else math.nan
+        window = float(value) if not isinstance(value, (bool, str)) else math.nan
     except (TypeError, ValueError):
         window = math.nan
     if not (math.isfinite(window) and window >= 0):

@@ -13,9 +13,11 @@ AHC-v0:
     episode_s: 100.0
     command_penalty: 0.0
     # The observation's MRU heave, rate and acceleration with the unit's heave filter compensated
-    # (ahc_env.sensors.compensation, the edge the causal controllers use); the ideal sensor is
-    # shown as it is. Part of the agent's interface: ahc-eval builds its env with it.
+    # (ahc_env.sensors.compensation, the edge and the in-band gain window the causal controllers
+    # use); the ideal sensor is shown as it is. Part of the agent's interface: ahc-eval builds its
+    # env with it.
     mru_band_rad_s: 0.075
+    mru_gain_window_s: 30.0
     # Every condition of the suite, drawn per episode: seas past the paper's three, headings all
     # round, payloads, setpoint steps in half the episodes, encoder noise, the realistic MRU and
     # short-crested seas. A choice listed twice is drawn twice as often: the sensing mix leans
