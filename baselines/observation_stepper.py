@@ -14,9 +14,10 @@ at every 1 ms plant step, the stepper by the trapezoidal rule over the control p
 observed speeds (and in float32, as the observation holds them). The observed rope speed (in
 full-swash units) is turned back into m/s with the *nominal* winch's full-swash speed, so the
 scenario's true winch does not enter. The compensation of a real MRU's heave filter, which the
-compiled loop applies to its samples (``mru_band_rad_s``), is the env's here: the stepper reads
-the heave as the observation shows it, so under a real MRU it is the compiled controller only
-when the env's ``mru_band_rad_s`` equals the controller's (``tests/test_mru_compensation.py``).
+compiled loop applies to its samples (``mru_band_rad_s``, ``mru_gain_window_s``), is the env's
+here: the stepper reads the heave as the observation shows it, so under a real MRU it is the
+compiled controller only when the env's two settings equal the controller's
+(``tests/test_mru_compensation.py``).
 :class:`StepperPolicy` wraps it as a ``predict`` policy, and tests score it against the compiled
 loop.
 """

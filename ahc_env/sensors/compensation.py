@@ -52,34 +52,27 @@ DEFAULT_BAND_RAD_S = 0.075
 DEFAULT_GAIN_WINDOW_S = 30.0
 
 
-def require_band_edge(name: str, value: object) -> float:
-    """``value`` as a band edge setting, rad/s: finite and >= 0, 0 meaning no compensation.
-
-    ValueError names ``name`` and the allowed values (booleans, text and non-numbers included).
-    """
+def _require_setting(name: str, value: object, unit: str, off: str, default: float, who: str) -> float:
+    """``value`` as a finite setting >= 0 (0: ``off``); ValueError naming ``name`` and the allowed
+    values otherwise (booleans, text and non-numbers included)."""
     try:
-        band = float(value) if not isinstance(value, (bool, str)) else math.nan
+        x = float(value) if not isinstance(value, (bool, str)) else math.nan
     except (TypeError, ValueError):
-        band = math.nan
-    if not (math.isfinite(band) and band >= 0):
-        raise ValueError(f"{name} must be a finite band edge >= 0 rad/s (0: the MRU's output as it is; "
-                         f"{DEFAULT_BAND_RAD_S} the causal controllers' edge), got {value!r}")
-    return band
+        x = math.nan
+    if not (math.isfinite(x) and x >= 0):
+        raise ValueError(f"{name} must be a finite {who} >= 0 {unit} (0: {off}; {default} the causal "
+                         f"controllers' {who}), got {value!r}")
+    return x
+
+
+def require_band_edge(name: str, value: object) -> float:
+    """``value`` as a band edge setting, rad/s: finite and >= 0, 0 meaning no compensation."""
+    return _require_setting(name, value, "rad/s", "the MRU's output as it is", DEFAULT_BAND_RAD_S, "band edge")
 
 
 def require_gain_window(name: str, value: object) -> float:
-    """``value`` as the in-band gain's window, s: finite and >= 0, 0 meaning no gain correction.
-
-    ValueError names ``name`` and the allowed values (booleans, text and non-numbers included).
-    """
-    try:
-        window = float(value) if not isinstance(value, (bool, str)) else math.nan
-    except (TypeError, ValueError):
-        window = math.nan
-    if not (math.isfinite(window) and window >= 0):
-        raise ValueError(f"{name} must be a finite window >= 0 s (0: no in-band gain correction; "
-                         f"{DEFAULT_GAIN_WINDOW_S} the causal controllers' window), got {value!r}")
-    return window
+    """``value`` as the in-band gain's window, s: finite and >= 0, 0 meaning no gain correction."""
+    return _require_setting(name, value, "s", "no in-band gain correction", DEFAULT_GAIN_WINDOW_S, "window")
 
 
 def compensation_transfer(params: MRUParams, band_rad_s: float = DEFAULT_BAND_RAD_S) -> tuple[np.ndarray, np.ndarray]:
@@ -178,16 +171,17 @@ def compensate_heave(samples: np.ndarray, params: MRUParams, sample_dt_s: float,
     if x.ndim != 2:
         raise ValueError(f"samples must have shape (m, k), got {x.shape}")
     dt = require_positive("sample_dt_s", sample_dt_s, "s")
+    window = require_gain_window("gain_window_s", gain_window_s)
     num, den = compensation_transfer(params, band_rad_s)
     if params.filter_order == 0:
         return x.copy()
     b, a = bilinear(num, den, fs=1.0 / dt)
     state = lfilter_zi(b, a)[:, None] * x[:1]
     y = x + lfilter(b, a, x, axis=0, zi=state)[0]
-    if require_gain_window("gain_window_s", gain_window_s) > 0:
+    if window > 0:
         if x.shape[1] < 2:
             raise ValueError(f"samples must hold heave and heave rate (k >= 2) for the in-band gain, got {x.shape}")
-        y *= in_band_gain(y, params, dt, band_rad_s, gain_window_s)[:, None]
+        y *= in_band_gain(y, params, dt, band_rad_s, window)[:, None]
     return y
 
 
