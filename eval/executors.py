@@ -26,6 +26,7 @@ import os
 import time
 import uuid
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import ahc_env
@@ -157,10 +158,15 @@ def run_suite_seeds(policy_specs: Sequence[str | PolicyEntry], scenario_names: S
     t0 = time.perf_counter()
     parts = []
     for seed in seeds:
-        parts.append(run_suite(policy_specs, scenario_names, seed, scored_s, overrides, db=db, keep_plot=keep_plot,
-                               progress=progress, jobs=jobs, suite_id=suite_id,
-                               skip=(lambda p, pr: planned_key(p, pr) in done) if resume else None))
-        policy_specs = parts[-1].policies  # resolve (load) each agent once
+        part = run_suite(policy_specs, scenario_names, seed, scored_s, overrides, db=db, keep_plot=keep_plot,
+                         progress=progress, jobs=jobs, suite_id=suite_id,
+                         skip=(lambda p, pr: planned_key(p, pr) in done) if resume else None)
+        if len(seeds) > 1:  # a seed's 1 ms signals (about 70 MB a scenario) go once it is scored, as on Ray
+            part.records = [replace(r, prepared=light_prepared(r.prepared.scenario, r.prepared.seed,
+                                                               r.prepared.scored_s, r.prepared.overrides))
+                            for r in part.records]
+        parts.append(part)
+        policy_specs = part.policies  # resolve (load) each agent once
     return SuiteResult(suite_id, [r for part in parts for r in part.records], time.perf_counter() - t0,
                        sum(p.prepare_s for p in parts), parts[0].policies, parts[0].scenarios)
 

@@ -57,6 +57,8 @@ def test_ray_rows_are_the_local_rows_bit_for_bit(local_ray, tmp_path):
     for a, b in zip(local.records, remote.records):  # the plot data (figures) came back too
         assert (a.plot.psd == b.plot.psd).all() and (a.plot.payload == b.plot.payload).all()
     assert len({r["seed"] for r in ray_db}) == 2 and {r["policy"] for r in ray_db} == set(specs)
+    # locally as on Ray, a multi-seed run keeps no seed's signals once it is scored (memory)
+    assert all(r.prepared.inputs is None and r.prepared.episode is None for r in local.records + remote.records)
 
 
 def _poll_count(db_path: Path) -> int:
