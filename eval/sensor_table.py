@@ -72,6 +72,8 @@ def main() -> None:
     parser.add_argument("--mru", default="realistic")
     parser.add_argument("--bound", action="store_true", help="the perfect follower's score per MRU scenario")
     args = parser.parse_args()
+    if args.seeds is not None and args.seeds < 1:
+        parser.error(f"--seeds must be at least 1 (evaluation seeds 0..N-1), got {args.seeds}")
     if args.bound:
         print_bounds(args.seeds or 10)
         return
