@@ -174,8 +174,9 @@ class AHCConfig:
         _check_memory(episode, control, sim, preview_steps, record)
         table = _rao(rao)
         _check_heading_coverage(table, heading, randomize)
-        if require_gain_window("mru_gain_window_s", mru_gain_window_s) > 0 and not require_band_edge(
-                "mru_band_rad_s", mru_band_rad_s) > 0:
+        band = require_band_edge("mru_band_rad_s", mru_band_rad_s)
+        window = require_gain_window("mru_gain_window_s", mru_gain_window_s)
+        if window > 0 and not band > 0:
             raise ValueError("mru_gain_window_s > 0 corrects the compensated chain's gain: it needs "
                              f"mru_band_rad_s > 0 (the compensation), got mru_band_rad_s {mru_band_rad_s!r}")
         return cls(
@@ -189,8 +190,7 @@ class AHCConfig:
             record_s=record, setpoint_step=setpoint_step,
             mru=sensor, spreading_s=require_spreading(spreading_s), preview=preview,
             obs_history=int(history), choices=choices,
-            mru_band_rad_s=require_band_edge("mru_band_rad_s", mru_band_rad_s),
-            mru_gain_window_s=require_gain_window("mru_gain_window_s", mru_gain_window_s),
+            mru_band_rad_s=band, mru_gain_window_s=window,
         )
 
     @property
