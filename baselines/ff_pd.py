@@ -35,7 +35,7 @@ class FFPDConfig:
     """Design choices of ``ff-pd``: control period (s), closed-loop ``wn`` (rad/s) and damping,
     command limit, and the band edge (rad/s) of the compensation of the fitted MRU's heave filter
     (:mod:`ahc_env.sensors.compensation`; 0 feeds the MRU's output as it is) and the window (s) of
-    its in-band gain correction (0: none)."""
+    its in-band gain correction (0: none; without the compensation there is no gain to correct)."""
 
     control_dt: float = 0.05
     wn_rad_s: float = 2.0

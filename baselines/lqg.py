@@ -65,7 +65,8 @@ class LQGConfig:
         Band edge of the compensation of the fitted MRU's heave filter, rad/s
         (:mod:`ahc_env.sensors.compensation`); 0 feeds the MRU's output as it is.
     mru_gain_window_s : float
-        Window of the compensation's in-band gain correction, s (0: none).
+        Window of the compensation's in-band gain correction, s (0: none; without the
+        compensation there is no gain to correct).
     """
 
     control_dt: float = 0.05

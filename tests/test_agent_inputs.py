@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ahc_env.agent_card import NormalizedModel, load_agent, shipped_agents
+from ahc_env.agent_card import load_agent, shipped_agents
 from ahc_env.envs import AHCEnv
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import N_MEASUREMENTS, OBS_NAMES, observation_names, observation_scales
@@ -14,7 +14,6 @@ from ahc_env.envs.episode import draw_episode
 from ahc_env.plant import WinchParams
 from baselines.ff_pd import FFPDController
 from eval.harness import run
-from eval.policies import resolve_policy
 from eval.scenarios import get_scenario
 from train.config import parse_ahc_section
 
@@ -197,29 +196,20 @@ def test_shipped_agents_respond_boundedly_to_each_input(name):
     half its range (the ff-pd law's largest such response is 0.71, for a 1 m payload error) and
     its normalised value by at most the clip: no input can be a full-scale kick."""
     agent = load_agent(name)
-    kwargs = {**agent.env_kwargs, "episode_s": 30.0, "noise": "low"}
-    # A residual agent's learned part is its correction (the base is a designed controller): that
-    # is what passes through the policy's scales, probed where it acts, under its motion sensor.
-    learned, reach, driver = agent, 1.0, agent
-    if agent.residual:
-        learned = NormalizedModel(agent.model, agent.normalizer, agent.name, agent.env_kwargs)
-        reach, driver = agent.residual["scale"], resolve_policy(name).obj
-        kwargs["mru"] = agent.residual.get("mru", "ideal")
-    env = AHCEnv(**kwargs)
+    env = AHCEnv(**{**agent.env_kwargs, "episode_s": 30.0, "noise": "low"})
     obs, _ = env.reset(seed=11)
     history = int(agent.env_kwargs.get("obs_history", 1))
     newest = (history - 1) * N_MEASUREMENTS
-    worst, state = {}, None
+    worst = {}
     for k in range(400):
-        action, state = driver.predict(obs, state=state, episode_start=np.array([k == 0]), deterministic=True)
+        action, _ = agent.predict(obs, deterministic=True)
         if k % 40 == 39:
-            now, _ = learned.predict(obs, deterministic=True)
             for j, key in enumerate(OBS_NAMES):
                 for sign in (1.0, -1.0):
                     moved = obs.copy()
                     moved[newest + j] += sign * PLAUSIBLE[key]
-                    changed, _ = learned.predict(moved, deterministic=True)
-                    worst[key] = max(worst.get(key, 0.0), reach * abs(float(changed[0]) - float(now[0])))
+                    changed, _ = agent.predict(moved, deterministic=True)
+                    worst[key] = max(worst.get(key, 0.0), abs(float(changed[0]) - float(action[0])))
         obs, *_ = env.step(action)
     assert set(worst) == set(OBS_NAMES)
     assert max(worst.values()) <= 1.0, worst
