@@ -6,12 +6,12 @@ whose network adds a correction to the controller's command) needs it step by st
 observation the env gives: :class:`CausalStepper` is that, for a batch of envs, through the same
 update, :func:`baselines.causal_loop.causal_update`. What it reads is the newest frame of the
 observation (the encoder's rope length, the swash angle, the pressure, the rope speed, the MRU's
-net heave with its velocity and acceleration, the setpoint): what the compiled loop reads, so
-it stays causal.
+net heave with its velocity and acceleration, the setpoint and the drum's odometer): what the
+compiled loop reads, so it stays causal.
 
-What differs from the compiled loop is the odometer: the compiled loop integrates the rope speed
-at every 1 ms plant step, the stepper by the trapezoidal rule over the control period from the
-observed speeds (and in float32, as the observation holds them). The observed rope speed (in
+The odometer (``rope_odometer``) is the env's: the rope speed integrated at the env's plant step,
+as the compiled loop integrates it. So the stepper is the compiled loop but for the float32 in
+which the observation holds its values. The observed rope speed (in
 full-swash units) is turned back into m/s with the *nominal* winch's full-swash speed, so the
 scenario's true winch does not enter. The compensation of a real MRU's heave filter, which the
 compiled loop applies to its samples (``mru_band_rad_s``, ``mru_gain_window_s``), is the env's
@@ -38,25 +38,19 @@ from baselines.qp import qp_workspace_nb
 
 #: Observation components the stepper reads (the newest frame), in the order :func:`_step_rows` takes them.
 READS = ("rope_measured", "swash_angle", "pressure", "rope_speed", "net_heave", "net_heave_velocity",
-         "net_heave_acceleration", "setpoint")
+         "net_heave_acceleration", "setpoint", "rope_odometer")
 
 
 @numba.njit(cache=True)
-def _step_rows(law, obs, cols, dt, v_full, fresh, odo, speed_last, est, ar_coef, lags, ring, scratch, fc, work, kw,
+def _step_rows(law, obs, cols, v_full, est, ar_coef, lags, ring, scratch, fc, work, kw,
                unit, xh, g, h, U, lam, active, qp_work, out,
                n_fit, refit_every, u_limit, ff, kf_gain, K, Kf, Fx, Fr, r_w, J, G, Gt, h0, hx):
     for i in range(obs.shape[0]):
         ym = float(obs[i, cols[0]])
         speed = float(obs[i, cols[3]]) * v_full
-        if fresh[i]:
-            odo[i] = 0.0
-            fresh[i] = False
-        else:
-            odo[i] += 0.5 * dt * (speed_last[i] + speed)
-        speed_last[i] = speed
         out[i] = causal_update(law, float(obs[i, cols[7]]), float(obs[i, cols[4]]), float(obs[i, cols[5]]),
                                float(obs[i, cols[6]]), float(obs[i, cols[1]]), float(obs[i, cols[2]]) * PRESSURE_SCALE_PA,
-                               speed, ym, odo[i], est[i], ar_coef[i], lags[i], ring[i], scratch[i], fc[i], work[i],
+                               speed, ym, float(obs[i, cols[8]]), est[i], ar_coef[i], lags[i], ring[i], scratch[i], fc[i], work[i],
                                kw[i], unit[i], xh[i], g[i], h[i], U[i], lam[i], active[i], qp_work[i],
                                n_fit, refit_every, u_limit, ff, kf_gain, K, Kf, Fx, Fr, r_w, J, G, Gt, h0, hx)
 
@@ -100,9 +94,6 @@ class CausalStepper:
                          np.zeros((n, p)), np.zeros((n, p)), np.zeros((n, 4)), np.zeros((n, nc)), np.zeros((n, m)),
                          np.repeat(U[None], n, 0), np.repeat(lam[None], n, 0), np.repeat(active[None], n, 0),
                          np.repeat(qp_work[None], n, 0))
-        self._fresh = np.ones(n, dtype=bool)
-        self._odo = np.zeros(n)
-        self._speed_last = np.zeros(n)
         self._out = np.zeros(n)
 
     def reset(self, rows: np.ndarray | None = None) -> None:
@@ -110,15 +101,13 @@ class CausalStepper:
         mask = np.ones(self.n, dtype=bool) if rows is None else np.asarray(rows, dtype=bool).reshape(self.n)
         for buf in self._buffers:
             buf[mask] = 0
-        self._fresh[mask] = True
 
     def command(self, obs: np.ndarray) -> np.ndarray:
         """The swash command of each row for observations ``obs`` (n, obs size), swash units."""
         obs = np.asarray(obs)
         if obs.ndim != 2 or obs.shape[0] != self.n or obs.shape[1] <= self.cols.max():
             raise ValueError(f"obs must have shape ({self.n}, {self.cols.max() + 1} or more), got {obs.shape}")
-        _step_rows(self.law.law, obs, self.cols, self.dt, self.v_full, self._fresh, self._odo, self._speed_last,
-                   *self._buffers, self._out, *self._constants)
+        _step_rows(self.law.law, obs, self.cols, self.v_full, *self._buffers, self._out, *self._constants)
         return self._out.copy()
 
     def action(self, obs: np.ndarray) -> np.ndarray:

@@ -357,6 +357,10 @@ def check_policy_spaces(policy: PolicyEntry, scenario: Any) -> None:
                          + _obs_hint(getattr(policy.obj, "observation_space", None), obs_space, policy))
 
 
+#: Frame widths of older agents' observations, newest first, and what the frame gained after them.
+OLDER_FRAMES = ((10, "odometer inputs (0.5)"), (9, "payload_error input"))
+
+
 def _obs_hint(theirs: Any, ours: Any, policy: PolicyEntry) -> str:
     """Explain a shape difference in the env's terms (preview samples are the usual cause)."""
     try:
@@ -368,7 +372,12 @@ def _obs_hint(theirs: Any, ours: Any, policy: PolicyEntry) -> str:
     steps = int(policy.env_kwargs.get("preview_steps", 0))
     frames = int(policy.env_kwargs.get("obs_history", 1))
     m = N_MEASUREMENTS
-    old = " (an agent from before the payload_error input had 9 per frame: retrain it)" if a % m and a % 9 == 0 else ""
+    old = ""
+    if a % m:
+        for width, since in OLDER_FRAMES:
+            if a % width == 0:
+                old = f" (an agent from before the {since} had {width} per frame: retrain it)"
+                break
     return (f" (the env has {frames} frame(s) of {m} measurements + {b - frames * m} preview samples with "
             f"obs_history={frames}, preview_steps={steps}; the policy expects {a} values{old}: give it a card "
             "with the env_kwargs it was trained with)")

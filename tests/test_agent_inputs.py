@@ -31,6 +31,26 @@ def test_payload_error_is_payload_estimate_minus_setpoint():
     assert s == pytest.approx(0.7)
 
 
+@pytest.mark.parametrize("sim_dt,tolerance_m", [(1e-3, 1e-6), (0.05, 1e-3)])
+def test_odometer_reads_the_rope_without_the_encoder_noise(sim_dt, tolerance_m):
+    """The odometer (rope speed integrated by the trapezoidal rule at the plant step) against the
+    rope length of the exact discretisation (``info``): within float32 at 1 ms, within the rule's
+    error at 50 ms; the encoder's noise (0.2 m here) does not enter it."""
+    env = AHCEnv(episode_s=60.0, sea_state="rough", noise="high", sim_dt=sim_dt)
+    obs, _ = env.reset(seed=1)
+    odometer, error = OBS_NAMES.index("rope_odometer"), OBS_NAMES.index("payload_error_odometer")
+    off, noise = [], []
+    for _ in range(1000):
+        action = np.clip(-obs[5] / 1.125 - 0.5 * obs[error], -1.0, 1.0)
+        obs, _, _, _, info = env.step(np.array([action], dtype=np.float32))
+        off.append(float(obs[odometer]) - info["rope"])
+        noise.append(float(obs[OBS_NAMES.index("rope_measured")]) - info["rope"])
+        expected = float(obs[OBS_NAMES.index("net_heave")]) + float(obs[odometer]) - float(obs[OBS_NAMES.index("setpoint")])
+        assert obs[error] == pytest.approx(expected, abs=1e-6)
+    assert max(map(abs, off)) < tolerance_m
+    assert np.std(noise) > 0.1
+
+
 def test_obs_history_stacks_frames_oldest_first():
     one, three = AHCEnv(**SHORT), AHCEnv(obs_history=3, **SHORT)
     o1, _ = one.reset(seed=5)
@@ -53,7 +73,7 @@ def test_obs_history_stacks_frames_oldest_first():
 
 def test_scales_and_bounds_follow_the_layout():
     c = AHCConfig.from_kwargs(obs_history=2, preview_steps=3)
-    assert observation_scales(c).shape == (23,) == (len(observation_names(c)),)
+    assert observation_scales(c).shape == (27,) == (len(observation_names(c)),)
     assert observation_scales(c)[ERROR] == 0.1 and observation_scales(c)[N_MEASUREMENTS + ERROR] == 0.1
     with pytest.raises(ValueError, match="obs_history"):
         AHCConfig.from_kwargs(obs_history=0)
@@ -187,7 +207,7 @@ def test_odd_policy_is_odd_and_needs_bias_free_extractors():
 #: payload or offset, a 0.5 m/s heave rate, 0.5 m/s^2, a fifth of the swash or of full speed.
 PLAUSIBLE = {"rope_measured": 1.0, "swash_angle": 0.2, "pressure": 0.1, "rope_speed": 0.2, "net_heave": 1.0,
              "net_heave_velocity": 0.5, "net_heave_acceleration": 0.5, "payload_estimate": 1.0, "setpoint": 1.0,
-             "payload_error": 1.0}
+             "payload_error": 1.0, "rope_odometer": 1.0, "payload_error_odometer": 1.0}
 
 
 @pytest.mark.parametrize("name", sorted(shipped_agents()))

@@ -34,11 +34,11 @@ def beam_run():
     return prepare([get_scenario("beam-saturation")], seed=0, scored_s=200.0)[0]
 
 
-@pytest.mark.parametrize("name,tolerance", [("ff-pd", 1e-6), ("lqg", 0.05), ("mpc-predict", 0.1)])
+@pytest.mark.parametrize("name,tolerance", [("ff-pd", 1e-6), ("lqg", 1e-3), ("mpc-predict", 0.1)])
 def test_stepped_controller_scores_as_its_compiled_loop(name, tolerance, beam_run):
-    """Same update (causal_update), fed from the float32 observation with the odometer integrated
-    over the control period instead of the plant step: the same score to ``tolerance`` points
-    (ff-pd reads no odometer). With the env's default command scale (5) the MPC, which commands
+    """Same update (causal_update) on the same odometer, fed from the float32 observation: the
+    same score to ``tolerance`` points (measured: 0 for ff-pd and lqg, +0.07 for the MPC, whose
+    active sets float32 moves). With the env's default command scale (5) the MPC, which commands
     up to about 20 here, scores lower: why residual agents train with command_scale 20."""
     compiled = run_controller(resolve_policy(name), beam_run).metrics["heave_compensation_pct"]
     stepped = run_learned(as_policy(StepperPolicy(baselines.make(name), {"command_scale": 20.0})), [beam_run])[0]
@@ -51,7 +51,7 @@ def test_stepped_controller_scores_as_its_compiled_loop(name, tolerance, beam_ru
 def test_stepper_rows_are_independent_and_restart_with_their_episode():
     config = AHCConfig.from_kwargs(command_scale=20.0)
     rng = np.random.default_rng(0)
-    obs = rng.normal(0.0, 0.3, (40, 3, 10)).astype(np.float32)
+    obs = rng.normal(0.0, 0.3, (40, 3, 12)).astype(np.float32)
     together = CausalStepper(baselines.make("lqg"), config, 3)
     alone = CausalStepper(baselines.make("lqg"), config, 1)
     a = np.array([together.command(o) for o in obs])
@@ -69,8 +69,8 @@ def test_stepper_and_residual_refuse_what_they_cannot_run():
         CausalStepper(baselines.make("pd"), config, 1)
     with pytest.raises(ValueError, match="control_dt"):
         CausalStepper(baselines.make("ff-pd"), AHCConfig.from_kwargs(control_dt=0.1), 1)
-    with pytest.raises(ValueError, match=r"obs must have shape \(2, 9 or more\)"):
-        CausalStepper(baselines.make("ff-pd"), config, 2).command(np.zeros((3, 10)))
+    with pytest.raises(ValueError, match=r"obs must have shape \(2, 11 or more\)"):
+        CausalStepper(baselines.make("ff-pd"), config, 2).command(np.zeros((3, 12)))
     with pytest.raises(ValueError, match=r"residual base must be one of \['ff-pd', 'lqg', 'mpc-predict'\]"):
         check_residual({"base": "pd", "scale": 0.1}, "card")
     with pytest.raises(ValueError, match=r"scale must be a number in \(0, 1\]"):
@@ -97,7 +97,7 @@ class _Constant:
 
 def test_residual_adds_its_scaled_correction_to_the_base_command(beam_run):
     kwargs = {"command_scale": 20.0}
-    obs = np.zeros((2, 10), dtype=np.float32)
+    obs = np.zeros((2, 12), dtype=np.float32)
     obs[:, 5] = [0.4, -0.2]  # heave velocity: ff-pd acts on it from the first step
     base, _ = StepperPolicy(baselines.make("ff-pd"), kwargs).predict(obs)
     residual, state = ResidualPolicy(_Constant(0.5), "ff-pd", 0.1, kwargs).predict(obs)

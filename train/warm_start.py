@@ -39,14 +39,16 @@ SAC_LOG_STD_INIT = -3.0
 def ff_pd_observation_weights(config: AHCConfig, nominal: WinchParams | None = None) -> np.ndarray:
     """``w`` with ``action = w . obs`` equal to ``ff-pd``'s command over ``command_scale`` (before
     clipping), for the observation layout of ``config`` (the newest frame; nothing on older frames
-    or the preview)."""
+    or the preview). Its payload error is the odometer's (``payload_error_odometer``): the same
+    law, without the encoder's noise, which the causal controllers also keep out through the
+    odometer (the compiled ``ff-pd`` reads the encoder)."""
     tw, v_full, kp, kd = ff_pd_gains(FFPDConfig(control_dt=config.control_dt), nominal or WinchParams())
     newest = (config.obs_history - 1) * N_MEASUREMENTS
     w = np.zeros(config.obs_history * N_MEASUREMENTS + config.preview_steps)
     index = {name: newest + j for j, name in enumerate(OBS_NAMES)}
     w[index["net_heave_velocity"]] = -(1.0 / v_full + kd)
     w[index["net_heave_acceleration"]] = -tw / v_full
-    w[index["payload_error"]] = -kp
+    w[index["payload_error_odometer"]] = -kp
     w[index["rope_speed"]] = -kd * v_full
     return w / config.command_scale
 

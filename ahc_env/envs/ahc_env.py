@@ -67,16 +67,22 @@ class AHCEnv(gym.Env):
     | 7 | payload_estimate | m | ``net_heave + rope_measured`` |
     | 8 | setpoint | m | commanded payload offset (0 unless ``setpoint_step``) |
     | 9 | payload_error | m | ``payload_estimate - setpoint``, the tracking error as an input of its own |
-    | 10.. | preview | m | ``z_winch`` at ``t + j preview_dt``, ``j = 1..preview_steps`` (motion predictor; off by default) |
+    | 10 | rope_odometer | m | drum odometer: the rope speed integrated at the plant step since reset (no encoder noise) |
+    | 11 | payload_error_odometer | m | ``net_heave + rope_odometer - setpoint`` |
+    | 12.. | preview | m | ``z_winch`` at ``t + j preview_dt``, ``j = 1..preview_steps`` (motion predictor; off by default) |
 
-    With ``obs_history = k`` the observation holds the last ``k`` frames of indices 0-9, oldest
-    first (``10 k`` values; at reset the earlier frames repeat the first), then the preview.
+    The odometer is what the causal controllers' rope-length Kalman filter predicts with
+    (:mod:`baselines.causal_loop`): the agent sees the same signal. The winch starts at rest at
+    zero rope, so it reads the rope length itself, to the integration's accuracy.
+
+    With ``obs_history = k`` the observation holds the last ``k`` frames of indices 0-11, oldest
+    first (``12 k`` values; at reset the earlier frames repeat the first), then the preview.
     :func:`~ahc_env.envs.core.observation_scales` gives each component's physical scale (a
     fixed normaliser's divisor; ``OBS_SCALES``).
 
-    Bounds: +-2 ``rope_travel_m`` for the rope, +-1 swash, +-10 pressure and speed, +-50 for the
+    Bounds: +-2 ``rope_travel_m`` for the rope and the odometer, +-1 swash, +-10 pressure and speed, +-50 for the
     heave signals and the setpoint (+-(2 ``rope_travel_m`` + 50) for the payload estimate,
-    +-(2 ``rope_travel_m`` + 100) for the error).
+    +-(2 ``rope_travel_m`` + 100) for the two errors).
 
     ## Rewards
     ``r = -((payload - setpoint) / sigma)^2 - command_penalty * action^2`` at the end of each

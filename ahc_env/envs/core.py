@@ -19,7 +19,7 @@ from ahc_env.plant import step_row_nb
 OBS_NAMES = (
     "rope_measured", "swash_angle", "pressure", "rope_speed",
     "net_heave", "net_heave_velocity", "net_heave_acceleration", "payload_estimate", "setpoint",
-    "payload_error",
+    "payload_error", "rope_odometer", "payload_error_odometer",
 )
 #: Measurements per frame.
 N_MEASUREMENTS = len(OBS_NAMES)
@@ -32,6 +32,7 @@ OBS_SCALES = {
     "rope_measured": 1.0, "swash_angle": 1.0, "pressure": 1.0, "rope_speed": 1.0,
     "net_heave": 1.0, "net_heave_velocity": 1.0, "net_heave_acceleration": 1.0,
     "payload_estimate": 1.0, "setpoint": 1.0, "payload_error": 0.1,
+    "rope_odometer": 1.0, "payload_error_odometer": 0.1,
 }
 #: Physical scale of a preview sample, m.
 PREVIEW_SCALE_M = 1.0
@@ -50,7 +51,7 @@ def observation_bounds(config: AHCConfig) -> np.ndarray:
     """Upper bounds of the observation (the lower bounds are their negatives)."""
     rope = 2.0 * config.rope_travel_m
     frame = [rope, config.winch.swash_limit, 10.0, 10.0, SIGNAL_BOUND, SIGNAL_BOUND, SIGNAL_BOUND,
-             rope + SIGNAL_BOUND, SIGNAL_BOUND, rope + 2 * SIGNAL_BOUND]
+             rope + SIGNAL_BOUND, SIGNAL_BOUND, rope + 2 * SIGNAL_BOUND, rope, rope + 2 * SIGNAL_BOUND]
     return np.array(frame * config.obs_history + [SIGNAL_BOUND] * config.preview_steps, dtype=np.float32)
 
 
@@ -93,7 +94,8 @@ class AHCCore:
         self.disturbance = np.zeros((c.n_steps, n, c.n_sub))
         self.per_env = np.ones((n, 2))
         self.settings = np.array([c.command_scale, c.rope_travel_m, c.command_penalty, c.n_steps, c.control_dt,
-                                  c.obs_history])
+                                  c.obs_history, c.sim_dt])
+        self.odometer = np.zeros(n)
         self.coef = np.repeat(plant_discretization(c.winch, c.sim_dt).coef[None], n, axis=0)
         self.episodes: list[Episode | None] = [None] * n
         self.obs = np.zeros((n, self.bounds.size), dtype=np.float32)
@@ -121,6 +123,7 @@ class AHCCore:
         """Start env ``i`` at rest on ``ep`` (drawn with this core's configuration)."""
         self.episodes[i] = ep
         self.x[i] = 0.0
+        self.odometer[i] = 0.0
         self.k[i] = 0
         self.u[i] = 0.0
         self.out[i] = 0.0
@@ -132,7 +135,7 @@ class AHCCore:
         self.disturbance[:, i] = ep.disturbance
         self.per_env[i] = (ep.heave_scale_m, ep.winch.max_rope_speed_m_s)
         self.coef[i] = plant_discretization(ep.winch, self.config.sim_dt).coef
-        _observe(i, self.x, self.k, self.u, self.signals, self.per_env, self.bounds, self.settings,
+        _observe(i, self.x, self.k, self.u, self.odometer, self.signals, self.per_env, self.bounds, self.settings,
                  self.obs, self.out)
         # The frames before the start repeat the first (the winch was at rest, the sea as now).
         m, frames = N_MEASUREMENTS, self.config.obs_history
@@ -144,7 +147,7 @@ class AHCCore:
         ``actions`` are in [-1, 1] and finite (the env checks them). An env whose episode has
         ended is left where it is until it is reset.
         """
-        _step_all(self._all if active is None else active, self.x, self.k, self.u, actions,
+        _step_all(self._all if active is None else active, self.x, self.k, self.u, self.odometer, actions,
                   self.signals, self.disturbance, self.per_env, self.settings, self.bounds,
                   self.coef, self.obs, self.out, self.substeps)
 
@@ -159,14 +162,15 @@ class AHCCore:
 
 
 @numba.njit(cache=True, inline="always")
-def _observe(i, x, k, u, signals, per_env, bounds, settings, obs, out):
+def _observe(i, x, k, u, odometer, signals, per_env, bounds, settings, obs, out):
     # Indexes signals[kk, i, j] directly: a row view would cost reference counting per call.
     kk = k[i]
     z = signals[kk, i, 0]
     setpoint = signals[kk, i, _SETPOINT]
     rope = x[i, 3] + signals[kk, i, _NOISE]
     values = (rope, x[i, 0], x[i, 1] / PRESSURE_SCALE_PA, x[i, 2] / per_env[i, 1],
-              z, signals[kk, i, 1], signals[kk, i, 2], z + rope, setpoint, z + rope - setpoint)
+              z, signals[kk, i, 1], signals[kk, i, 2], z + rope, setpoint, z + rope - setpoint,
+              odometer[i], z + odometer[i] - setpoint)
     m = N_MEASUREMENTS  # a module constant: numba compiles it in
     newest = (int(settings[5]) - 1) * m
     for j in range(newest):  # the older frames move back by one
@@ -189,9 +193,10 @@ def _observe(i, x, k, u, signals, per_env, bounds, settings, obs, out):
 
 
 @numba.njit(cache=True)
-def _step_all(active, x, k, u, actions, signals, disturbance, per_env, settings, bounds, coef,
+def _step_all(active, x, k, u, odometer, actions, signals, disturbance, per_env, settings, bounds, coef,
               obs, out, substeps):
     command_scale, rope_travel, command_penalty, n_steps = settings[0], settings[1], settings[2], settings[3]
+    sim_dt = settings[6]
     for i in range(x.shape[0]):
         if not active[i] or k[i] >= n_steps:
             continue
@@ -202,7 +207,11 @@ def _step_all(active, x, k, u, actions, signals, disturbance, per_env, settings,
             substeps[i, s, 0] = x[i, 3]
             substeps[i, s, 1] = x[i, 0]
             substeps[i, s, 2] = u[i]
+            speed_before = x[i, 2]
             step_row_nb(x, i, u[i], disturbance[kk, i, s], coef, i)
+            # the drum's odometer: the rope speed integrated at the plant step, as the causal
+            # controllers' compiled loop integrates it (baselines.causal_loop)
+            odometer[i] += 0.5 * sim_dt * (speed_before + x[i, 2])
         k[i] = kk + 1
         # The true payload, not the one the motion sensor implies: under a non-ideal MRU the
         # reward must rank policies as the leaderboard's metric does.
@@ -210,4 +219,4 @@ def _step_all(active, x, k, u, actions, signals, disturbance, per_env, settings,
         out[i, 0] = -error * error - command_penalty * a * a
         out[i, 1] = 1.0 if abs(x[i, 3]) > rope_travel else 0.0
         out[i, 2] = 1.0 if k[i] >= n_steps else 0.0
-        _observe(i, x, k, u, signals, per_env, bounds, settings, obs, out)
+        _observe(i, x, k, u, odometer, signals, per_env, bounds, settings, obs, out)
