@@ -11,6 +11,7 @@ import pytest
 import torch
 import yaml
 
+from ahc_env.envs.core import N_MEASUREMENTS
 from ahc_env.agent_card import ALGOS, CONTRIB_CLASSES, algo_class, load_agent
 from eval.policies import PREDICT_BATCH, resolve_policy
 from eval.runners import drive
@@ -78,7 +79,7 @@ def test_skip_lstm_policy_starts_as_ff_pd_through_the_env():
     assert b > 99.0 and a == pytest.approx(b, abs=0.05)
     # the plain MlpLstmPolicy of recurrentppo.yml builds and acts in the box too
     plain, _ = _recurrent_model("recurrentppo.yml")
-    action, state = plain.predict(np.zeros((1, 10), dtype=np.float32), episode_start=np.ones(1, dtype=bool))
+    action, state = plain.predict(np.zeros((1, N_MEASUREMENTS), dtype=np.float32), episode_start=np.ones(1, dtype=bool))
     assert action.shape == (1, 1) and np.all(np.abs(action) <= 1) and state[0].shape == (1, 1, 64)
 
 

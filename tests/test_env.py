@@ -11,6 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import ahc_env  # noqa: F401  (registers AHC-v0)
+from ahc_env.envs.core import N_MEASUREMENTS
 from ahc_env.envs import AHCEnv
 from ahc_env.envs.vector import AHCVectorEnv
 from ahc_env.metrics import heave_compensation_pct, rms
@@ -218,9 +219,9 @@ def test_unsupported_render_mode_raises():
 def test_preview_option_adds_future_reference():
     env = AHCEnv(preview_steps=4, preview_dt=0.5, **SHORT)
     obs, _ = env.reset(seed=0)
-    assert obs.shape == (14,) and env.observation_names[-1] == "preview_4"
+    assert obs.shape == (N_MEASUREMENTS + 4,) and env.observation_names[-1] == "preview_4"
     z = env.episode.net_heave
-    np.testing.assert_allclose(obs[10:], z.evaluate(np.array([0.5, 1.0, 1.5, 2.0])), atol=1e-6)
+    np.testing.assert_allclose(obs[N_MEASUREMENTS:], z.evaluate(np.array([0.5, 1.0, 1.5, 2.0])), atol=1e-6)
     for _ in range(10):  # 0.5 s later, the first preview sample is now the current heave
         obs, *_ = env.step(np.zeros(1, np.float32))
     assert obs[4] == pytest.approx(z.evaluate(0.5), abs=1e-6)

@@ -24,6 +24,7 @@ from eval.policies import check_policy_spaces, resolve_policy
 from eval.runners import run_learned
 from eval.scenarios import get_scenario
 from eval.suite import prepare, run_one, run_suite
+from ahc_env.envs.core import N_MEASUREMENTS
 
 ROOT = Path(__file__).resolve().parents[1]
 METRICS = ("rms_uncompensated_m", "rms_compensated_m", "heave_compensation_pct", "rms_command",
@@ -354,7 +355,7 @@ def test_policy_resolution(user_policies, tiny_agent):
 
 def test_space_mismatch_says_what_differs(user_policies, tiny_agent, tmp_path):
     wrong = resolve_policy(f"{user_policies}:wrong")
-    with pytest.raises(ValueError, match=r"observation shape \(5,\) \(policy\) vs \(10,\) \(env\)"):
+    with pytest.raises(ValueError, match=rf"observation shape \(5,\) \(policy\) vs \({N_MEASUREMENTS},\) \(env\)"):
         check_policy_spaces(wrong, get_scenario("moderate"))
     # The same network with a card claiming a 4-sample preview.
     zip_path = tmp_path / "claims.zip"
@@ -365,7 +366,7 @@ def test_space_mismatch_says_what_differs(user_policies, tiny_agent, tmp_path):
     zip_path.with_suffix(".json").write_text(json.dumps(card))
     claims = resolve_policy(str(zip_path))
     assert claims.knowledge == "preview" and claims.preview_s == 2.0
-    with pytest.raises(ValueError, match=r"observation shape \(10,\) \(agent\) vs \(14,\) \(env\).*preview"):
+    with pytest.raises(ValueError, match=rf"observation shape \({N_MEASUREMENTS},\) \(agent\) vs \({N_MEASUREMENTS + 4},\) \(env\).*preview"):
         run_one(claims, get_scenario("moderate"), 0, 10.0)
 
 

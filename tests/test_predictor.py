@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ahc_env.envs.core import N_MEASUREMENTS
 from ahc_env.sensors.predictor import ARPredictor, ar_forecast_nb, forecast_errors
 
 
@@ -103,10 +104,10 @@ def test_env_predicted_preview_is_the_causal_forecast():
             np.testing.assert_array_equal(ep.preview[k], f[[9, 19, 29, 39]])
     # before the fit the slots hold the present sample; the observation carries the slots
     np.testing.assert_array_equal(ep.preview[100], np.full(4, z[100]))
-    np.testing.assert_allclose(obs[10:], ep.preview[0].astype(np.float32))
+    np.testing.assert_allclose(obs[N_MEASUREMENTS:], ep.preview[0].astype(np.float32))
     for _ in range(3):
         obs, *_ = env.step(np.zeros(1, dtype=np.float32))
-    np.testing.assert_allclose(obs[10:], ep.preview[3].astype(np.float32))
+    np.testing.assert_allclose(obs[N_MEASUREMENTS:], ep.preview[3].astype(np.float32))
     # the forecast is close to the true future once fitted
     truth = ep.net_heave.evaluate(np.arange(ep.mru.shape[0])[:, None] * 0.05 + np.array([0.5, 1.0, 1.5, 2.0]))
     assert np.sqrt(np.mean((ep.preview[700:2000] - truth[700:2000]) ** 2)) < 0.01 * np.std(z)

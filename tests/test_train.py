@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import ahc_env
+from ahc_env.envs.core import N_MEASUREMENTS
 from ahc_env.agent_card import load_agent, shipped_agents
 from ahc_env.envs.ahc_env import episode_seed
 from eval.harness import run
@@ -169,7 +170,7 @@ def test_checkpoint_with_other_spaces_is_refused(tmp_path):
 
     other = SAC("MlpPolicy", gym.make("AHC-v0", preview_steps=3), learning_starts=10, buffer_size=100, device="cpu")
     other.save(tmp_path / "preview.zip")
-    with pytest.raises(ValueError, match=r"observation shape \(13,\) \(checkpoint\) vs \(10,\)"):
+    with pytest.raises(ValueError, match=rf"observation shape \({N_MEASUREMENTS + 3},\) \(checkpoint\) vs \({N_MEASUREMENTS},\)"):
         train("sac", timesteps=10, out=tmp_path / "o", resume=tmp_path / "preview.zip", verbose=0, trust=True)
     with pytest.raises(ValueError, match="observation"):
         check_model_spaces(other, gym.make("AHC-v0").observation_space, other.action_space, "x")
