@@ -82,7 +82,7 @@ class CausalStepper:
             raise ValueError(f"n must be >= 1, got {n!r}")
         names = observation_names(config)
         self.cols = np.array([names.index(r) for r in READS], dtype=np.int64)
-        self.law, self.n, self.dt = law, int(n), float(config.control_dt)
+        self.law, self.n = law, int(n)
         self.command_scale = float(config.command_scale)
         self.v_full = float(controller.nominal.max_rope_speed_m_s)
         self._constants = law.constants()
