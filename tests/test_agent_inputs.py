@@ -73,7 +73,7 @@ def test_obs_history_stacks_frames_oldest_first():
 
 def test_scales_and_bounds_follow_the_layout():
     c = AHCConfig.from_kwargs(obs_history=2, preview_steps=3)
-    assert observation_scales(c).shape == (27,) == (len(observation_names(c)),)
+    assert observation_scales(c).shape == (2 * N_MEASUREMENTS + 3,) == (len(observation_names(c)),)
     assert observation_scales(c)[ERROR] == 0.1 and observation_scales(c)[N_MEASUREMENTS + ERROR] == 0.1
     with pytest.raises(ValueError, match="obs_history"):
         AHCConfig.from_kwargs(obs_history=0)
