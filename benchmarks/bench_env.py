@@ -70,9 +70,11 @@ def main() -> None:
     n = args.num_envs
     vec_kwargs = {"episode_s": 100.0, "record_s": 200.0}
     native = gym.make_vec("AHC-v0", num_envs=n, vectorization_mode="vector_entry_point", **vec_kwargs)
-    native_rate = vector_steps_per_s(native, 200)
     sync = gym.make_vec("AHC-v0", num_envs=n, vectorization_mode="sync", **vec_kwargs)
-    sync_rate = vector_steps_per_s(sync, 10)
+    native_rate = sync_rate = 0.0
+    for _ in range(args.rounds):  # a single 200-step pass lasts about 50 ms: too short to time once
+        native_rate = max(native_rate, vector_steps_per_s(native, 200))
+        sync_rate = max(sync_rate, vector_steps_per_s(sync, 10))
     print(f"{n} envs: native {native_rate:,.0f} env-steps/s, SyncVectorEnv {sync_rate:,.0f} env-steps/s; "
           f"ratio {native_rate / sync_rate:.0f}x")
 
