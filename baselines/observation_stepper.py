@@ -11,9 +11,9 @@ compiled loop reads, so it stays causal.
 
 The odometer (``rope_odometer``) is the env's: the rope speed integrated at the env's plant step,
 as the compiled loop integrates it. So the stepper is the compiled loop but for the float32 in
-which the observation holds its values. The observed rope speed (in
-full-swash units) is turned back into m/s with the *nominal* winch's full-swash speed, so the
-scenario's true winch does not enter. The compensation of a real MRU's heave filter, which the
+which the observation holds its values. The observed rope speed (in full-swash units) is turned
+back into m/s with the *nominal* winch's full-swash speed, so the scenario's true winch does not
+enter. The compensation of a real MRU's heave filter, which the
 compiled loop applies to its samples (``mru_band_rad_s``, ``mru_gain_window_s``), is the env's
 here: the stepper reads the heave as the observation shows it, so under a real MRU it is the
 compiled controller only when the env's two settings equal the controller's

@@ -80,9 +80,9 @@ class AHCEnv(gym.Env):
     :func:`~ahc_env.envs.core.observation_scales` gives each component's physical scale (a
     fixed normaliser's divisor; ``OBS_SCALES``).
 
-    Bounds: +-2 ``rope_travel_m`` for the rope and the odometer, +-1 swash, +-10 pressure and speed, +-50 for the
-    heave signals and the setpoint (+-(2 ``rope_travel_m`` + 50) for the payload estimate,
-    +-(2 ``rope_travel_m`` + 100) for the two errors).
+    Bounds: +-2 ``rope_travel_m`` for the rope and the odometer, +-1 swash, +-10 pressure and
+    speed, +-50 for the heave signals and the setpoint (+-(2 ``rope_travel_m`` + 50) for the
+    payload estimate, +-(2 ``rope_travel_m`` + 100) for the two errors).
 
     ## Rewards
     ``r = -((payload - setpoint) / sigma)^2 - command_penalty * action^2`` at the end of each
