@@ -55,6 +55,9 @@ AHC_TRAIN_KEYS = {
     # the agent's action (baselines/observation_stepper.py, train/wrappers.py::ResidualVecEnv); with
     # mru, the correction is for that motion sensor alone (every training episode must have it).
     "residual": dict,
+    # {teacher: NAME[, iterations, env_steps, ...]}: before RL, the actor is fitted to the causal
+    # controller NAME by DAgger on the training env (train/distill.py, DistillConfig's fields).
+    "distill": dict,
 }
 #: Arguments of the algorithm that ahc-train sets itself.
 RESERVED = ("env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_model")
@@ -206,10 +209,14 @@ def parse_ahc_section(section: Any, source: str) -> dict[str, Any]:
             pass
         elif AHC_TRAIN_KEYS[key] is int:
             value = whole_number(f"{source}: {AHC_TRAIN_SECTION}.{key}", value, 0)
-        elif AHC_TRAIN_KEYS[key] is dict:
+        elif key == "residual":
             from baselines.observation_stepper import check_residual
 
             value = check_residual(value, f"{source}: {AHC_TRAIN_SECTION}.{key}")
+        elif key == "distill":
+            from train.distill import check_distill
+
+            value = check_distill(value, f"{source}: {AHC_TRAIN_SECTION}.{key}")
         elif value not in AHC_TRAIN_KEYS[key]:
             raise ValueError(f"{source}: {AHC_TRAIN_SECTION}.{key} must be one of {list(AHC_TRAIN_KEYS[key])}, "
                              f"got {value!r}")

@@ -51,6 +51,7 @@ from eval.policies import INTERFACE_KWARGS, as_policy
 from eval.runners import drive
 from train.checkpoint import apply_resume_hyperparams, checkpoint_timesteps, load_checkpoint
 from train.config import AHC_TRAIN_SECTION, ENV_ID, TrainConfig, load_hyperparams, parse_entry, policy_argument
+from train.distill import distill
 from train.policies import baked_normalization, make_odd, normalizing_extractors, set_policy_normalization
 from train.warm_start import CriticWarmup, apply_warm_start
 from train.wrappers import VEC_EQUIVALENTS, ResidualVecEnv
@@ -237,8 +238,10 @@ class ValidationCallback(BaseCallback):
 
     def __init__(self, interface: dict[str, Any], cfg: TrainConfig, out: Path, name: str, eval_freq: int,
                  eval_seeds: int, eval_scored_s: float, training: dict[str, Any], t_start: float,
-                 verbose: int, on_validation: Callable[[dict[str, float]], None] | None = None) -> None:
+                 verbose: int, on_validation: Callable[[dict[str, float]], None] | None = None,
+                 validate_start: bool = False) -> None:
         super().__init__(verbose)
+        self.validate_start = validate_start
         self.on_validation = on_validation
         self.interface, self.cfg, self.out, self.name = interface, cfg, out, name
         self.eval_freq, self.eval_seeds, self.eval_scored_s = eval_freq, eval_seeds, eval_scored_s
@@ -258,6 +261,8 @@ class ValidationCallback(BaseCallback):
                 rows = list(csv.DictReader(fh))
             if rows:
                 self.best = max(float(r["mean"]) for r in rows)
+        if self.validate_start and self.num_timesteps == 0:  # a distilled actor is a candidate before RL moves it
+            self.evaluate()
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self.last >= self.eval_freq:
@@ -311,6 +316,21 @@ def provenance(cfg: TrainConfig, command: str) -> dict[str, Any]:
         physical = physical_normalizer(cfg.env_kwargs)
         out.update(obs_scales=physical.scale.tolist(), obs_clip=physical.clip)
     return out
+
+
+def distill_actor(model: Any, env: Any, cfg: TrainConfig, seed: int, verbose: int) -> dict[str, Any]:
+    """Run the config's ``distill`` (:func:`train.distill.distill`) on the fresh ``model``; what the
+    card records of it."""
+    if cfg.ahc["residual"] or find_vecnormalize(env) is not None:
+        raise ValueError(f"{cfg.source}: {AHC_TRAIN_SECTION}.distill fits the actor to a controller's actions on raw "
+                         "observations: it cannot be combined with residual or normalize")
+
+    def report(i: int, info: dict[str, Any]) -> None:
+        if verbose:
+            print(f"[distill] iteration {i}: {info['labels']} labels, teacher share {info['beta']:.3f}, "
+                  f"weighted mse {info['weighted_mse']:.2e}, {info['wall_s']:.0f} s", flush=True)
+
+    return distill(model, env, AHCConfig.from_kwargs(**cfg.env_kwargs), cfg.ahc["distill"], seed, report)
 
 
 def new_model(cfg: TrainConfig, env: Any, seed: int, tensorboard: str | None = None) -> Any:
@@ -398,13 +418,15 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
     else:
         model = new_model(cfg, env, seed, tensorboard)
         remaining, reset = total, True
+        if cfg.ahc["distill"]:
+            training["distill"] = distill_actor(model, env, cfg, seed, verbose)
     if tensorboard and resume is not None:
         model.tensorboard_log = tensorboard
     interface = interface_kwargs(cfg.env_kwargs)
     eval_freq = int(eval_freq or max(total // 20, 1000))
     t0 = time.perf_counter()
     callback = ValidationCallback(interface, cfg, out, name, eval_freq, eval_seeds, eval_scored_s, training, t0, verbose,
-                                  on_validation)
+                                  on_validation, validate_start="distill" in training)
     callbacks = [CriticWarmup(cfg.ahc["critic_warmup"]), callback] if cfg.ahc["critic_warmup"] else callback
     model.learn(remaining, callback=callbacks, progress_bar=progress_bar, reset_num_timesteps=reset, tb_log_name=name)
     wall = time.perf_counter() - t0 + training.pop("wall_s_before", 0.0)
