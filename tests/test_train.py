@@ -92,9 +92,9 @@ def test_seeds_reproducible(tmp_path):
 
 
 #: Heave compensation (%) of the shipped agent on evaluation seed 0, 20 s scored, measured with
-#: ``eval.harness.run`` (ppo 99.41 / 99.92 / 99.77 in slight / moderate / rough); each threshold is
-#: 0.5 point below, so a regression of the agent, its in-policy scaling or the runner fails.
-SHIPPED_FLOORS = {"ppo": {"slight": 98.9, "moderate": 99.4, "rough": 99.2}}
+#: ``eval.harness.run`` (ppo 0.6: 98.87 / 99.95 / 99.96 in slight / moderate / rough); each
+#: threshold is 0.5 point below, so a regression of the agent, its in-policy scaling or the runner fails.
+SHIPPED_FLOORS = {"ppo": {"slight": 98.37, "moderate": 99.45, "rough": 99.46}}
 
 
 @pytest.mark.parametrize("name", SHIPPED)

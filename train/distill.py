@@ -2,12 +2,13 @@
 
 Why. PPO from the ``ff-pd`` warm start stays near that law: in the offsets and the saturating
 seas, where ``mpc-predict`` plans the swash's end stops on its forecast, it closed a quarter of
-the gap at best (README "Tried"). Behaviour cloning of ``mpc-predict`` failed in 0.2: the clone
-diverged, because the teacher's command depended on state the observation lacked. Since 0.5 the
-observation holds what that state is built from: the drum's odometer (the prediction of its
-rope-length filter) and, with ``preview="predicted"``, the same AR forecast of the net heave that
-its MPC previews. Its command is then (nearly) a function of the observation, piecewise affine
-as a constrained QP's solution is, and a network can learn it.
+the gap at best (README "Tried"). The teacher's command is a function of what the observation
+holds: its rope-length filter runs on the drum's odometer and the encoder (both observed since
+0.5), its MPC previews the AR forecast of the net heave that ``preview="predicted"`` puts in the
+observation (the same predictor, on the same samples), and the rest of its state (swash, pressure,
+rope speed) is measured. That function is piecewise affine (a constrained QP's solution), which
+0.2's linear clone could not follow where the end stops bind; an actor with a linear skip and a
+tanh MLP can.
 
 How. DAgger (Ross, Gordon and Bagnell, 2011): iteration 0 rolls out the teacher, with a little
 noise on the applied command so that its feedback directions are visited (DART, Laskey et al.,
@@ -33,7 +34,6 @@ from typing import Any
 import numpy as np
 import torch as th
 
-#: Keys of a config's ``distill`` mapping (ahc-train section) and their defaults.
 @dataclass(frozen=True)
 class DistillConfig:
     """One distillation (all counts are env steps over every training env together).

@@ -387,6 +387,7 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
     name = name or algo
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()  # the wall time counts a distillation too
     env = make_train_env(cfg, n_envs, seed)
     cls = algo_class(algo)
     training: dict[str, Any] = {"seed": seed, "n_envs": n_envs,
@@ -424,15 +425,15 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
         model.tensorboard_log = tensorboard
     interface = interface_kwargs(cfg.env_kwargs)
     eval_freq = int(eval_freq or max(total // 20, 1000))
-    t0 = time.perf_counter()
     callback = ValidationCallback(interface, cfg, out, name, eval_freq, eval_seeds, eval_scored_s, training, t0, verbose,
                                   on_validation, validate_start="distill" in training)
     callbacks = [CriticWarmup(cfg.ahc["critic_warmup"]), callback] if cfg.ahc["critic_warmup"] else callback
+    t_rl = time.perf_counter()
     model.learn(remaining, callback=callbacks, progress_bar=progress_bar, reset_num_timesteps=reset, tb_log_name=name)
     wall = time.perf_counter() - t0 + training.pop("wall_s_before", 0.0)
     training.update({"timesteps": int(model.num_timesteps), "wall_s": round(wall, 1),
                      "steps_per_s": round((model.num_timesteps - (0 if reset else total - remaining)) /
-                                          max(time.perf_counter() - t0, 1e-9), 1),
+                                          max(time.perf_counter() - t_rl, 1e-9), 1),
                      "validation": callback.rows[-1] if callback.rows else None,
                      "best_validation_mean": callback.best})
     path = save_agent(model, env, out / f"{name}.zip", algo, cfg.env_kwargs, training)
