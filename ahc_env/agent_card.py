@@ -189,6 +189,15 @@ class NormalizedModel(NormalizingPredictor):
 
 
 
+def previewed_s(env_kwargs: dict[str, Any]) -> float:
+    """Seconds of the true future a policy with these interface arguments sees: ``preview_steps *
+    preview_dt``, or 0 when the preview slots hold the causal predictor's forecast
+    (``preview="predicted"``, a measurement's companion, not the future)."""
+    if env_kwargs.get("preview") == "predicted":
+        return 0.0
+    return float(env_kwargs.get("preview_steps", 0)) * float(env_kwargs.get("preview_dt", 0.5))
+
+
 @dataclass
 class Agent(NormalizingPredictor):
     """A loaded SB3 model with its card; ``predict`` has SB3's signature.
@@ -224,7 +233,7 @@ class Agent(NormalizingPredictor):
 
     @property
     def preview_s(self) -> float:
-        return float(self.env_kwargs.get("preview_steps", 0)) * float(self.env_kwargs.get("preview_dt", 0.5))
+        return previewed_s(self.env_kwargs)
 
     @property
     def residual(self) -> dict[str, Any] | None:
@@ -375,6 +384,6 @@ def check_spaces(agent: Agent, observation_space: Any, action_space: Any) -> Non
         raise ValueError(f"agent {agent.name!r} does not fit this env: " + "; ".join(problems))
 
 
-__all__ = ["ALGOS", "IN_POLICY", "OFF_POLICY", "VAR_FLOOR", "Agent", "NormalizedModel", "ObsNormalizer",
+__all__ = ["ALGOS", "IN_POLICY", "OFF_POLICY", "VAR_FLOOR", "Agent", "NormalizedModel", "ObsNormalizer", "previewed_s",
            "agents_dir", "algo_class", "check_obs_stats", "check_spaces", "file_sha256", "is_shipped_path",
            "load_agent", "read_card", "shipped_agents", "space_mismatches", "verified_shipped", "write_card"]

@@ -39,7 +39,7 @@ from gymnasium import spaces
 
 import baselines
 from ahc_env.agent_card import (ALGOS, Agent, NormalizedModel, check_obs_stats, check_spaces, file_sha256,
-                                load_agent, read_card, shipped_agents)
+                                load_agent, previewed_s, read_card, shipped_agents)
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import N_MEASUREMENTS, observation_bounds
 from ahc_env.policy import check_knowledge
@@ -124,14 +124,6 @@ def interface_kwargs(env_kwargs: dict[str, Any] | None) -> dict[str, Any]:
         raise ValueError(f"env_kwargs must be a mapping of AHC-v0 arguments, got {type(env_kwargs).__name__} "
                          f"{env_kwargs!r}")
     return {k: v for k, v in (env_kwargs or {}).items() if k in INTERFACE_KWARGS}
-
-
-def _preview_s(kwargs: dict[str, Any]) -> float:
-    # A forecast in the preview slots (preview="predicted") is a measurement's companion, not the
-    # true future: such a policy previews nothing.
-    if kwargs.get("preview") == "predicted":
-        return 0.0
-    return float(kwargs.get("preview_steps", 0)) * float(kwargs.get("preview_dt", 0.5))
 
 
 def _from_controller(ctrl: Controller, spec: str, name: str | None = None, sha: str | None = None) -> PolicyEntry:
@@ -270,7 +262,7 @@ def as_policy(obj: Any, spec: str | None = None, name: str | None = None,
     return PolicyEntry(name=str(name or getattr(obj, "name", None) or spec), spec=spec,
                   kind="agent" if is_agent else "callable", obj=obj,
                   knowledge=check_knowledge(knowledge or getattr(obj, "knowledge", "causal"), f"policy {spec!r}"),
-                  control_dt=float(kwargs.get("control_dt", 0.05)), preview_s=_preview_s(kwargs),
+                  control_dt=float(kwargs.get("control_dt", 0.05)), preview_s=previewed_s(kwargs),
                   sha256=sha256 or getattr(obj, "sha256", None), env_kwargs=kwargs,
                   batched=is_agent or bool(getattr(obj, "supports_batch", False)))
 

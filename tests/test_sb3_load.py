@@ -115,7 +115,7 @@ class _Touch:
 
 
 def _evil(dst: Path, marker: Path) -> Path:
-    """The shipped ppo zip with a code-running pickle in two of its ``data`` fields."""
+    """The shipped ppo zip with a code-running pickle in two of its ``data`` fields, and its card."""
     with zipfile.ZipFile(shipped_agents()["ppo"]) as zin, zipfile.ZipFile(dst, "w") as zout:
         for member in zin.namelist():
             blob = zin.read(member)
@@ -126,6 +126,8 @@ def _evil(dst: Path, marker: Path) -> Path:
                     data[field][":serialized:"] = payload
                 blob = json.dumps(data).encode()
             zout.writestr(member, blob)
+    # the shipped card beside it: the interface it was trained with (the env's arguments)
+    shutil.copyfile(shipped_agents()["ppo"].with_suffix(".json"), dst.with_suffix(".json"))
     return dst
 
 
@@ -176,7 +178,7 @@ def test_resuming_a_shipped_agent_needs_no_flag_and_normalises_once(tmp_path):
     # One more rollout at a negligible learning rate (a --timesteps at or below its steps is
     # refused): the weights stay the shipped ones, then one validation, a save.
     config = tmp_path / "ppo-lr0.yml"
-    text = (ROOT / "train" / "hyperparams" / "ppo.yml").read_text()
+    text = (ROOT / _card("ppo")["training"]["config"].split(" [")[0]).read_text()  # the file it was trained from
     text = re.sub(r"(?m)^  learning_rate: .*$", "  learning_rate: !!float 1e-12", text)
     config.write_text(re.sub(r"(?m)^  n_epochs: .*$", "  n_epochs: 1", text))
     done = int(_card("ppo")["training"]["timesteps"])
@@ -208,6 +210,8 @@ def _strip_normaliser(src: Path, dst: Path) -> Path:
                 torch.save({k: v for k, v in state.items() if not k.rsplit(".", 1)[-1].startswith("obs_")}, buf)
                 blob = buf.getvalue()
             zout.writestr(member, blob)
+    # the shipped card beside it: the interface it was trained with (the env's arguments)
+    shutil.copyfile(shipped_agents()["ppo"].with_suffix(".json"), dst.with_suffix(".json"))
     return dst
 
 

@@ -136,7 +136,9 @@ def test_shipped_cards_are_complete():
         assert absolute_paths(card) == [], absolute_paths(card)
         assert card["training"]["package_version"] and len(card["training"]["git_commit"]) == 40, name
         assert card["training"]["command"].startswith("ahc-train"), name
-        assert card["training"]["timesteps"] > 0 and card["training"]["wall_s"] > 0, name
+        # RL steps, or the distillation's env steps for a best checkpoint taken before RL moved it
+        trained = card["training"]["timesteps"] + card["training"].get("distill", {}).get("env_steps_total", 0)
+        assert trained > 0 and card["training"]["wall_s"] > 0, name
         assert path.stat().st_size < 1_500_000, f"{name}.zip is {path.stat().st_size} bytes"
         assert path.with_name(f"{name}_curve.png").exists(), name
 
