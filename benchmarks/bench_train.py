@@ -1,7 +1,9 @@
 """Benchmark ahc-train on this machine.
 
-1. Training throughput: env steps per second while PPO and SAC train with the shipped
-   hyperparameters (one torch thread; collection on the native batched env), measured over
+1. Training throughput: env steps per second while PPO and SAC train with their hyperparameters
+   (the file the shipped agent of that algorithm was trained from, as its card names it, else
+   ``train/hyperparams/ALGO.yml``; one torch thread; collection on the native batched env; the
+   RL phase only, not a distillation before it), measured over
    ``--steps`` steps after a warm-up (SAC's timed part is past ``learning_starts``, so it
    includes its gradient steps).
 2. Wall time to reach 95 % heave compensation on the moderate validation sea, read from each
@@ -14,7 +16,9 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -23,12 +27,22 @@ from train.config import load_hyperparams, policy_argument
 from train.train import make_train_env
 
 
-def training_steps_per_s(algo: str, steps: int, seed: int = 0) -> float:
+def shipped_config(algo: str) -> str | None:
+    """The hyperparameter file the shipped agent named ``algo`` was trained from (None: none shipped)."""
+    card = agents_dir() / f"{algo}.json"
+    if not card.exists():
+        return None
+    config = json.loads(card.read_text())["training"]["config"].split(" [")[0]
+    return str(Path(__file__).resolve().parents[1] / config)
+
+
+def training_steps_per_s(algo: str, steps: int, seed: int = 0) -> tuple[float, str]:
+    """(env steps per second, the config file used)."""
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
     torch.set_num_threads(1)
-    cfg = load_hyperparams(algo)
+    cfg = load_hyperparams(algo, shipped_config(algo))
     env = make_train_env(cfg, cfg.n_envs, seed)
     model = algo_class(algo)(policy_argument(cfg.policy), env, seed=seed, device="cpu", verbose=0, **cfg.algo_kwargs)
     warm = int(cfg.algo_kwargs.get("learning_starts", 0)) + 2 * cfg.n_envs * int(cfg.algo_kwargs.get("n_steps", 1))
@@ -45,7 +59,7 @@ def training_steps_per_s(algo: str, steps: int, seed: int = 0) -> float:
     model.learn(warm + steps, callback=clock)
     rate = (model.num_timesteps - clock.n0) / (time.perf_counter() - clock.t0)
     env.close()
-    return rate
+    return rate, cfg.source
 
 
 def time_to_reach(curve_csv, key: str = "moderate", target: float = 95.0) -> tuple[float, int] | None:
@@ -63,8 +77,8 @@ def main() -> None:
     parser.add_argument("--algos", nargs="+", default=["ppo", "sac"])
     args = parser.parse_args()
     for algo in args.algos:
-        rate = training_steps_per_s(algo, args.steps)
-        print(f"{algo}: {rate:,.0f} env steps/s during training (shipped hyperparameters, 1 torch thread)")
+        rate, source = training_steps_per_s(algo, args.steps)
+        print(f"{algo}: {rate:,.0f} env steps/s during training ({source}, 1 torch thread)")
     for curve in sorted(agents_dir().glob("*_curve.csv")):
         name = curve.stem.removesuffix("_curve")
         hit = time_to_reach(curve)

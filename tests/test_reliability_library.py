@@ -78,14 +78,25 @@ def test_a_direct_load_agent_refuses_a_negative_variance(tmp_path):
 def test_a_resume_that_would_train_nothing_is_refused(tmp_path, capsys, monkeypatch):
     from train import cli as train_cli
 
-    steps = checkpoint_timesteps(AGENTS / "ppo.zip")
-    assert steps and steps > 1000
+    # The shipped zip with 50k steps on its counter (the shipped agent's best checkpoint is its
+    # distilled actor, at step 0); a changed zip is no longer the shipped one, hence the trust flag.
+    import zipfile
+
+    steps = 50_000
+    checkpoint = tmp_path / "ppo.zip"
+    with zipfile.ZipFile(AGENTS / "ppo.zip") as zin, zipfile.ZipFile(checkpoint, "w") as zout:
+        for member in zin.namelist():
+            blob = zin.read(member)
+            if member == "data":
+                blob = json.dumps({**json.loads(blob), "num_timesteps": steps}).encode()
+            zout.writestr(member, blob)
+    assert checkpoint_timesteps(checkpoint) == steps
     monkeypatch.setattr("train.train.make_train_env",
                         lambda *a, **k: (_ for _ in ()).throw(AssertionError("an env was built")))
     out = tmp_path / "out"
     for asked in (1000, steps):
-        rc = train_cli.main(["--algo", "ppo", "--resume", str(AGENTS / "ppo.zip"), "--timesteps", str(asked),
-                             "--out", str(out), "--quiet"])
+        rc = train_cli.main(["--algo", "ppo", "--resume", str(checkpoint), "--timesteps", str(asked),
+                             "--out", str(out), "--quiet", "--trust-agent"])
         err = capsys.readouterr().err
         assert rc == 2 and len(err.strip().splitlines()) == 1, err
         assert f"has {steps} steps already and --timesteps {asked} is the total" in err, err
