@@ -274,6 +274,9 @@ def parse_entry(algo: str, entry: dict[str, Any], source: str, ahc: dict[str, An
         if bad:
             raise ValueError(f"{source}: normalize got unknown key(s) {bad}")
         cfg.normalize = dict(norm)
+    if cfg.ahc["distill"] and (cfg.ahc["residual"] or cfg.normalize):
+        raise ValueError(f"{source}: {AHC_TRAIN_SECTION}.distill fits the actor to a controller's actions on raw "
+                         "observations: it cannot be combined with residual or normalize")
     env_kwargs = entry.get("env_kwargs") or {}
     if not isinstance(env_kwargs, dict):
         raise ValueError(f"{source}: env_kwargs must be a mapping, got {env_kwargs!r}")

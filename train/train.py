@@ -320,10 +320,7 @@ def provenance(cfg: TrainConfig, command: str) -> dict[str, Any]:
 
 def distill_actor(model: Any, env: Any, cfg: TrainConfig, seed: int, verbose: int) -> dict[str, Any]:
     """Run the config's ``distill`` (:func:`train.distill.distill`) on the fresh ``model``; what the
-    card records of it."""
-    if cfg.ahc["residual"] or find_vecnormalize(env) is not None:
-        raise ValueError(f"{cfg.source}: {AHC_TRAIN_SECTION}.distill fits the actor to a controller's actions on raw "
-                         "observations: it cannot be combined with residual or normalize")
+    card records of it (the config refuses it beside residual or normalize, :func:`train.config.parse_entry`)."""
 
     def report(i: int, info: dict[str, Any]) -> None:
         if verbose:
