@@ -19,7 +19,8 @@ observations as the residual agents' base is, so it sees what the student sees);
 action mean is then fitted to all labels so far by weighted least squares. The weights level the
 seas: each episode's samples count ``1 / max(rms(teacher action), floor) ** weight_exponent``, so
 a slight sea's small commands are fitted as closely, relatively, as a rough sea's large ones
-(without it, the fit traded the slight sea's 99.7 % for a better beam sea).
+(unweighted, the slight sea scored 95.2 % on validation after 6 iterations, weighted 99.7 % after
+10; README "Distillation, chosen by measurement").
 
 The student is causal as its teacher is: both read the same observation, and the teacher must be
 a causal controller (``ff-pd``, ``lqg`` or ``mpc-predict``), designed on the nominal winch.
@@ -33,6 +34,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
+
 
 @dataclass(frozen=True)
 class DistillConfig:
