@@ -24,16 +24,13 @@ import numpy as np
 
 from ahc_env.agent_card import agents_dir, algo_class
 from train.config import load_hyperparams, policy_argument
-from train.train import make_train_env
+from train.train import card_config_path, make_train_env
 
 
-def shipped_config(algo: str) -> str | None:
+def shipped_config(algo: str) -> Path | None:
     """The hyperparameter file the shipped agent named ``algo`` was trained from (None: none shipped)."""
     card = agents_dir() / f"{algo}.json"
-    if not card.exists():
-        return None
-    config = json.loads(card.read_text())["training"]["config"].split(" [")[0]
-    return str(Path(__file__).resolve().parents[1] / config)
+    return card_config_path(json.loads(card.read_text())) if card.exists() else None
 
 
 def training_steps_per_s(algo: str, steps: int, seed: int = 0) -> tuple[float, str]:

@@ -28,12 +28,12 @@ def _one_thread():
 
 
 def small_model(seed: int = 0, warm_start: str = "zero"):
+    """A fresh PPO of ``ppo.yml`` on the small env: (model, its env, the env's arguments)."""
     cfg = load_hyperparams("ppo")
-    kwargs = {**cfg.env_kwargs, **SMALL}
-    cfg.env_kwargs = kwargs
+    cfg.env_kwargs = {**cfg.env_kwargs, **SMALL}
     cfg.ahc = {**cfg.ahc, "warm_start": warm_start}
-    env = make_sb3_vec_env(2, seed=seed, **kwargs)
-    return new_model(cfg, env, seed), env, AHCConfig.from_kwargs(**kwargs)
+    env = make_sb3_vec_env(2, seed=seed, **cfg.env_kwargs)
+    return new_model(cfg, env, seed), env, cfg.env_kwargs
 
 
 def rollout_pairs(model, kwargs, steps: int = 600, seed: int = 11):
@@ -56,13 +56,12 @@ def test_distilled_actor_acts_as_its_teacher_on_unseen_seas():
     """``ff-pd`` is linear in the observation, so an actor with a linear skip can be it exactly:
     from a zero start, a short DAgger must bring the actor's action within a few per cent of the
     teacher's on seas it was not fitted on."""
-    model, env, config = small_model()
-    kwargs = {**load_hyperparams("ppo").env_kwargs, **SMALL}
+    model, env, kwargs = small_model()
     labels, before = rollout_pairs(model, kwargs)
     assert np.allclose(before, 0.0)
     spec = check_distill({"teacher": "ff-pd", "iterations": 3, "env_steps": 2400, "epochs": 20,
                           "learning_rate": 3e-3, "final_learning_rate": 1e-3}, "test")
-    info = distill(model, env, config, spec, seed=0)
+    info = distill(model, env, AHCConfig.from_kwargs(**kwargs), spec, seed=0)
     assert info["env_steps_total"] == 3 * 2400 and info["teacher"] == "ff-pd"
     labels, after = rollout_pairs(model, kwargs)
     rel = np.sqrt(np.mean((after - labels) ** 2) / np.mean(labels ** 2))
@@ -73,8 +72,8 @@ def test_distillation_is_reproducible():
     spec = check_distill({"teacher": "ff-pd", "iterations": 2, "env_steps": 400, "epochs": 2}, "test")
     weights = []
     for _ in range(2):
-        model, env, config = small_model(seed=4, warm_start="ff-pd")
-        distill(model, env, config, spec, seed=4)
+        model, env, kwargs = small_model(seed=4, warm_start="ff-pd")
+        distill(model, env, AHCConfig.from_kwargs(**kwargs), spec, seed=4)
         weights.append(th.cat([p.detach().flatten() for p in model.policy.parameters()]).numpy())
     assert np.array_equal(weights[0], weights[1])
 

@@ -28,7 +28,7 @@ from ahc_env.agent_card import IN_POLICY, ObsNormalizer, load_agent, shipped_age
 from ahc_env.sb3_zip import TRUST_FLAG, load_sb3_zip
 from eval.scenarios import get_scenario
 from train.policies import SkipMlpExtractor, normalizing_extractors, set_policy_normalization
-from train.train import card_obs_stats
+from train.train import card_config_path, card_obs_stats
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -178,7 +178,7 @@ def test_resuming_a_shipped_agent_needs_no_flag_and_normalises_once(tmp_path):
     # One more rollout at a negligible learning rate (a --timesteps at or below its steps is
     # refused): the weights stay the shipped ones, then one validation, a save.
     config = tmp_path / "ppo-lr0.yml"
-    text = (ROOT / _card("ppo")["training"]["config"].split(" [")[0]).read_text()  # the file it was trained from
+    text = card_config_path(_card("ppo")).read_text()  # the file it was trained from
     text = re.sub(r"(?m)^  learning_rate: .*$", "  learning_rate: !!float 1e-12", text)
     config.write_text(re.sub(r"(?m)^  n_epochs: .*$", "  n_epochs: 1", text))
     done = int(_card("ppo")["training"]["timesteps"])

@@ -37,7 +37,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 import ahc_env
 from ahc_env.agent_card import (ALGOS, IN_POLICY, NormalizedModel, ObsNormalizer, algo_class, file_sha256,
-                                verified_shipped, write_card as write_card_file)
+                                previewed_s, verified_shipped, write_card as write_card_file)
 from ahc_env.envs.ahc_env import episode_seed
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import observation_scales
@@ -95,8 +95,7 @@ def interface_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
 def interface_knowledge(interface: dict[str, Any]) -> str:
     """``preview`` for an agent that sees the true future, else ``causal`` (a forecast in the
     preview slots, ``preview="predicted"``, is computed from measurements so far)."""
-    previews = int(interface.get("preview_steps", 0)) > 0 and interface.get("preview", "true") == "true"
-    return "preview" if previews else "causal"
+    return "preview" if previewed_s(interface) > 0 else "causal"
 
 
 def make_train_env(cfg: TrainConfig, n_envs: int, seed: int):
@@ -178,10 +177,9 @@ def write_card(zip_path: Path, algo: str, name: str, stats: dict[str, Any] | Non
     then null and the statistics are kept in ``training.obs_stats`` for a resumed run).
     """
     interface = interface_kwargs(train_env_kwargs)
-    knowledge = interface_knowledge(interface)
     card = {
-        "name": name, "algo": algo, "env_id": ENV_ID, "env_kwargs": interface, "knowledge": knowledge,
-        "preview_s": interface["preview_steps"] * interface["preview_dt"] if knowledge == "preview" else 0.0,
+        "name": name, "algo": algo, "env_id": ENV_ID, "env_kwargs": interface, "knowledge": interface_knowledge(interface),
+        "preview_s": previewed_s(interface),
         "obs_normalization": None if in_policy else stats,
         **({"normalization": IN_POLICY} if in_policy else {}),
         **({"residual": training["residual"]} if training.get("residual") else {}),
@@ -508,6 +506,12 @@ def portable_source(source: str) -> str:
     """A config's source (``PATH [AHC-v0]``, maybe ``+ overrides``) with its path made portable."""
     path, sep, rest = source.partition(" [")
     return portable_path(path) + sep + rest
+
+
+def card_config_path(card: dict[str, Any]) -> Path:
+    """The hyperparameter file a card's agent was trained from (its ``training.config``, written by
+    :func:`portable_source`), resolved against the repository root."""
+    return REPO_ROOT / card["training"]["config"].partition(" [")[0]
 
 
 def git_commit() -> str | None:
