@@ -203,6 +203,33 @@ def test_odd_policy_is_odd_and_needs_bias_free_extractors():
         make_odd(biased)
 
 
+@pytest.mark.parametrize("activation", ["relu", "tanh"])
+def test_symmetric_extractor_is_odd_with_biases(activation):
+    """``symmetric=True`` makes a biased MLP's features odd (what ``odd_policy`` needs), while
+    the same MLP unsymmetrised is not odd and is refused."""
+    import gymnasium as gym
+    import torch
+
+    from train.policies import SkipMlpExtractor
+
+    space = gym.spaces.Box(-1.0, 1.0, (6,))
+    x = torch.randn(16, 6)
+    for symmetric in (True, False):
+        torch.manual_seed(0)
+        ex = SkipMlpExtractor(space, hidden=(8, 8), bias=True, activation=activation, symmetric=symmetric)
+        with torch.no_grad():
+            for layer in ex.mlp:
+                if isinstance(layer, torch.nn.Linear):
+                    layer.bias.normal_()
+            odd_error = (ex(x) + ex(-x)).abs().max().item()
+        assert ex.is_odd() is symmetric
+        assert (odd_error < 1e-6) is symmetric
+    assert SkipMlpExtractor(space, hidden=(4,), bias=False).is_odd()
+    assert not SkipMlpExtractor(space, hidden=(4,), bias=False, activation="relu").is_odd()
+    with pytest.raises(ValueError, match="activation must be one of"):
+        SkipMlpExtractor(space, activation="sigmoid")
+
+
 #: A physically plausible change of each measurement (its unit as observed): a metre of rope,
 #: payload or offset, a 0.5 m/s heave rate, 0.5 m/s^2, a fifth of the swash or of full speed.
 PLAUSIBLE = {"rope_measured": 1.0, "swash_angle": 0.2, "pressure": 0.1, "rope_speed": 0.2, "net_heave": 1.0,

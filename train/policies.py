@@ -28,6 +28,8 @@ from torch import nn
 
 #: Buffer names of the normaliser (``policy.pth`` keys end with them).
 NORM_BUFFERS = ("obs_mean", "obs_scale", "obs_clip")
+#: The MLP's activations by name.
+ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
 
 
 class SkipMlpExtractor(BaseFeaturesExtractor):
@@ -47,10 +49,19 @@ class SkipMlpExtractor(BaseFeaturesExtractor):
         as the linearised winch is symmetric. Such a policy cannot learn a constant command
         offset, which no reward gradient would correct in big seas and which a slight sea
         cannot afford (a 3 mm payload offset is 10 % of its heave).
+    activation : str
+        ``"tanh"`` or ``"relu"``. A ReLU MLP with biases is piecewise affine, the form of a
+        constrained linear MPC's law (its kinks where a constraint becomes active, away from the
+        origin), which a bias-free tanh MLP can only approximate.
+    symmetric : bool
+        Features ``(MLP(x) - MLP(-x)) / 2``: odd in ``x`` whatever the activation and the biases,
+        so an actor on them is odd as ``bias=False`` makes a tanh actor (at twice the MLP's cost).
     """
 
     def __init__(self, observation_space: gym.spaces.Box, hidden: tuple[int, ...] = (64, 64),
-                 bias: bool = True) -> None:
+                 bias: bool = True, activation: str = "tanh", symmetric: bool = False) -> None:
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {list(ACTIVATIONS)}, got {activation!r}")
         n_in = int(np.prod(observation_space.shape))
         super().__init__(observation_space, n_in + (hidden[-1] if hidden else 0))
         self.register_buffer("obs_mean", th.zeros(n_in, dtype=th.float64))
@@ -59,9 +70,17 @@ class SkipMlpExtractor(BaseFeaturesExtractor):
         layers: list[nn.Module] = []
         last = n_in
         for width in hidden:
-            layers += [nn.Linear(last, width, bias=bias), nn.Tanh()]
+            layers += [nn.Linear(last, width, bias=bias), ACTIVATIONS[activation]()]
             last = width
         self.mlp = nn.Sequential(*layers)
+        self.symmetric = bool(symmetric)
+
+    def is_odd(self) -> bool:
+        """Whether the features are an odd function of the normalised observation."""
+        if self.symmetric or not len(self.mlp):
+            return True
+        return all(layer.bias is None if isinstance(layer, nn.Linear) else isinstance(layer, nn.Tanh)
+                   for layer in self.mlp)
 
     def normalize(self, observations: th.Tensor) -> th.Tensor:
         """``clip((obs - mean) / scale)`` in float64, returned as float32 (the identity by default)."""
@@ -73,6 +92,8 @@ class SkipMlpExtractor(BaseFeaturesExtractor):
         x = self.normalize(observations)
         if not len(self.mlp):  # hidden=(): the normalised observation alone (an empty MLP is the identity)
             return x
+        if self.symmetric:
+            return th.cat([x, 0.5 * (self.mlp(x) - self.mlp(-x))], dim=1)
         return th.cat([x, self.mlp(x)], dim=1)
 
     def set_normalization(self, mean: Any, scale: Any, clip: float) -> None:
@@ -110,14 +131,15 @@ def actor_head(model: Any) -> nn.Linear:
 
 
 def make_odd(model: Any) -> None:
-    """Fix the actor head's bias at zero (not trained) so that, over bias-free extractors, the
-    action mean is odd in the observation (:class:`SkipMlpExtractor`'s ``bias``); ValueError
-    if an extractor's MLP has biases."""
+    """Fix the actor head's bias at zero (not trained) so that, over odd extractors, the action
+    mean is odd in the observation (:meth:`SkipMlpExtractor.is_odd`); ValueError if an
+    extractor is not odd."""
     extractors = normalizing_extractors(model.policy)
     if not extractors:
         raise ValueError("odd_policy needs the SkipMlpExtractor features extractor (policy_kwargs)")
-    if any(layer.bias is not None for ex in extractors for layer in ex.mlp if isinstance(layer, nn.Linear)):
-        raise ValueError("odd_policy needs bias-free extractors: features_extractor_kwargs=dict(..., bias=False)")
+    if not all(ex.is_odd() for ex in extractors):
+        raise ValueError("odd_policy needs odd extractors: features_extractor_kwargs=dict(..., bias=False) "
+                         "with tanh, or symmetric=True")
     head = actor_head(model)
     with th.no_grad():
         head.bias.zero_()
