@@ -1,4 +1,4 @@
-# The shipped agent since 0.6: ppo.yml's mix and actor, first distilled from mpc-predict by DAgger
+# The shipped agent since 0.6: ppo.yml's mix, first distilled from mpc-predict by DAgger
 # (train/distill.py), then PPO; the best checkpoint by validation is kept (README "Trained agents").
 # ahc-train --algo ppo --config train/hyperparams/ppo-distill.yml --seeds 0,1,2 --out runs/ppo
 # What differs from ppo.yml, and why:
@@ -45,10 +45,12 @@ AHC-v0:
   ent_coef: 0.0
   max_grad_norm: 0.5
   vf_coef: 0.5
-  # [obs, MLP(obs)] features, linear actor head (train/policies.py); the value net is a plain MLP
-  policy_kwargs: "dict(log_std_init=-4.9, ortho_init=True, share_features_extractor=False, features_extractor_class=__import__('train.policies', fromlist=['SkipMlpExtractor']).SkipMlpExtractor, features_extractor_kwargs=dict(hidden=(64, 64), bias=False), net_arch=dict(pi=[], vf=[64, 64]))"
+  # [obs, MLP(obs)] features, linear actor head (train/policies.py); the value net is a plain MLP.
+  # The MLP: 3 x 64 ReLU with biases, symmetrised to stay odd: piecewise affine as the teacher's
+  # constrained-QP law is (0.6.0's tanh 64 x 64 left 5.6 times the weighted squared error).
+  policy_kwargs: "dict(log_std_init=-4.9, ortho_init=True, share_features_extractor=False, features_extractor_class=__import__('train.policies', fromlist=['SkipMlpExtractor']).SkipMlpExtractor, features_extractor_kwargs=dict(hidden=(64, 64, 64), bias=True, activation='relu', symmetric=True), net_arch=dict(pi=[], vf=[64, 64]))"
 ahc-train:
-  odd_policy: true        # no bias in the actor (head fixed at 0, bias-free extractor): a(-x) = -a(x), no command offset to drift
+  odd_policy: true        # head bias fixed at 0 over the symmetrised extractor: a(-x) = -a(x), no command offset to drift
   obs_scaling: physical   # each input over its physical scale, fixed in the policy (ahc_env.envs.core.OBS_SCALES)
   warm_start: ff-pd       # the actor's linear head starts as the ff-pd law (train/warm_start.py)
   # DAgger on the training env: 16 iterations of 64k env steps, each label weighted by its episode's
