@@ -92,9 +92,9 @@ def test_seeds_reproducible(tmp_path):
 
 
 #: Heave compensation (%) of the shipped agent on evaluation seed 0, 20 s scored, measured with
-#: ``eval.harness.run`` (ppo 0.6: 98.87 / 99.95 / 99.96 in slight / moderate / rough); each
+#: ``eval.harness.run`` (ppo 0.7: 99.91 / 99.98 / 99.97 in slight / moderate / rough); each
 #: threshold is 0.5 point below, so a regression of the agent, its in-policy scaling or the runner fails.
-SHIPPED_FLOORS = {"ppo": {"slight": 98.37, "moderate": 99.45, "rough": 99.46}}
+SHIPPED_FLOORS = {"ppo": {"slight": 99.41, "moderate": 99.48, "rough": 99.47}}
 
 
 @pytest.mark.parametrize("name", SHIPPED)

@@ -44,8 +44,8 @@ AHC_TRAIN_KEYS = {
     # "ff-pd": the actor's linear head starts as the ff-pd law (train/warm_start.py); "zero": at
     # zero (a residual agent then starts as its base controller).
     "warm_start": (None, "ff-pd", "zero"),
-    # true: the actor's head has no bias (fixed at zero) and its extractor none either
-    # (features_extractor_kwargs bias=False): the action is an odd function of the inputs.
+    # true: the actor's head has no bias (fixed at zero) over an odd extractor (features_extractor_kwargs
+    # bias=False with tanh, or symmetric=True): the action is an odd function of the inputs.
     "odd_policy": (None, False, True),
     # env steps during which only the critic learns (the actor frozen): a warm-started actor
     # is not moved by the advantages of an untrained value function. An int >= 0.

@@ -7,8 +7,10 @@ holds: its rope-length filter runs on the drum's odometer and the encoder (both 
 0.5), its MPC previews the AR forecast of the net heave that ``preview="predicted"`` puts in the
 observation (the same predictor, on the same samples), and the rest of its state (swash, pressure,
 rope speed) is measured. That function is piecewise affine (a constrained QP's solution), which
-0.2's linear clone could not follow where the end stops bind; an actor with a linear skip and a
-tanh MLP can.
+0.2's linear clone could not follow where the end stops bind. An actor with a linear skip and a
+ReLU MLP with biases is piecewise affine too (symmetrised to stay odd,
+:class:`~train.policies.SkipMlpExtractor`); a bias-free tanh MLP only approximates the kinks
+(0.6.0: 5.6 times the weighted squared error, README "Distillation, chosen by measurement").
 
 How. DAgger (Ross, Gordon and Bagnell, 2011): iteration 0 rolls out the teacher, with a little
 noise on the applied command so that its feedback directions are visited (DART, Laskey et al.,
