@@ -188,7 +188,6 @@ class NormalizedModel(NormalizingPredictor):
         self.knowledge = check_knowledge(knowledge, f"model {name!r}")
 
 
-
 def previewed_s(env_kwargs: dict[str, Any]) -> float:
     """Seconds of the true future a policy with these interface arguments sees: ``preview_steps *
     preview_dt``, or 0 when the preview slots hold the causal predictor's forecast

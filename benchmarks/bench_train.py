@@ -16,21 +16,20 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
-from ahc_env.agent_card import agents_dir, algo_class
+from ahc_env.agent_card import agents_dir, algo_class, read_card
 from train.config import load_hyperparams, policy_argument
 from train.train import card_config_path, make_train_env
 
 
 def shipped_config(algo: str) -> Path | None:
     """The hyperparameter file the shipped agent named ``algo`` was trained from (None: none shipped)."""
-    card = agents_dir() / f"{algo}.json"
-    return card_config_path(json.loads(card.read_text())) if card.exists() else None
+    card = read_card(agents_dir() / f"{algo}.zip")
+    return card_config_path(card) if card else None
 
 
 def training_steps_per_s(algo: str, steps: int, seed: int = 0) -> tuple[float, str]:
