@@ -6,7 +6,9 @@
 #   previews (the same predictor), over its 4 s horizon; with the odometer, the observation then
 #   holds what the teacher's command is built from.
 # - command_scale 20: mpc-predict commands up to about 20 (at 5 it loses 2.4-3.3 points in the
-#   saturating seas, README "Baselines"); log_std -4.9 keeps PPO's spread in command units.
+#   saturating seas, README "Baselines"; at 40 it gains 0.16 in rough-beam, but a student at 40
+#   fits worse, README "Distillation, chosen by measurement"); log_std -4.9 keeps PPO's spread in
+#   command units.
 # The zoo reads the AHC-v0 entry only (it trains the same setup from a random start).
 AHC-v0:
   n_envs: 16
