@@ -1,5 +1,5 @@
 """Classical baselines of the study (PD, LQI, MPC, SMC), the causal controllers that see what the
-agents see (ff-pd, lqg, mpc-predict) and the physical-limit oracle.
+agents see (ff-pd, lqg, mpc-predict, mpc-predict-6s) and the physical-limit oracle.
 
 ``baselines.make("pd")`` builds one by name (case-insensitive); :data:`NAMES` lists them.
 ``baselines.make("lqi", nominal=WinchParams(...))`` designs it on another nominal model.
@@ -56,9 +56,11 @@ def _lqg(nominal: WinchParams) -> Controller:
     return LQGController(nominal=nominal)
 
 
-def _mpc_predict(nominal: WinchParams) -> Controller:
-    from baselines.mpc_predict import MPCPredictController
-    return MPCPredictController(nominal=nominal)
+def _mpc_predict(name: str) -> Builder:
+    def build(nominal: WinchParams) -> Controller:
+        from baselines.mpc_predict import PREDICT, PREDICT_6S, MPCPredictController
+        return MPCPredictController({c.name: c for c in (PREDICT, PREDICT_6S)}[name], nominal=nominal)
+    return build
 
 
 def _oracle(nominal: WinchParams) -> Controller:
@@ -81,7 +83,8 @@ _REGISTRY: dict[str, Builder] = {
     # causal: the MRU's samples up to now, a predictor identified from them (ahc_env.sensors.predictor)
     "ff-pd": _ff_pd,
     "lqg": _lqg,
-    "mpc-predict": _mpc_predict,
+    "mpc-predict": _mpc_predict("mpc-predict"),
+    "mpc-predict-6s": _mpc_predict("mpc-predict-6s"),
 }
 #: Registered controller names.
 NAMES = tuple(_REGISTRY)

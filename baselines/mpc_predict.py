@@ -25,8 +25,15 @@ from baselines.ff_pd import FFPDConfig, ff_pd_gains
 from baselines.lqg import LQGConfig, kalman_gain
 from baselines.mpc_qp import TUNED, MPCConfig, condense
 
-#: The MPC of ``mpc-predict``: ``mpc-tuned``'s weights and horizons.
+#: The MPC of ``mpc-predict``: ``mpc-tuned``'s weights, 40 free moves over its 4 s horizon.
 PREDICT = replace(TUNED, name="mpc-predict", preview=True, Np=80, Nc=40)
+#: The same MPC planning 6 s ahead (Np 120, Nc 60): where the sea drives the swash onto its end
+#: stops, seeing them further ahead pays. Chosen on selection seeds 20-21 (neither the evaluation
+#: seeds 0-9 nor the other seeds 10-14), rough-beam / beam-saturation / offset-90: Np 80, Nc 40
+#: 67.68 / 78.57 / 83.87 %; Np 120, Nc 60 68.70 / 78.87 / 83.93; Np 160, Nc 80 68.44 / 78.71 /
+#: 84.05; Np 120, Nc 40 68.49 / 78.39 / 82.95. The weights (``r`` 0 to 1e-4, ``q`` 1 to 49) moved
+#: rough-beam by under 0.03. Its QP has 60 moves against 40, about twice the compute per update.
+PREDICT_6S = replace(PREDICT, name="mpc-predict-6s", Np=120, Nc=60)
 
 
 class MPCPredictController(Controller):
@@ -49,6 +56,7 @@ class MPCPredictController(Controller):
                  nominal: WinchParams | None = None) -> None:
         if abs(config.Ts - estimator.control_dt) > 1e-12:
             raise ValueError(f"config.Ts ({config.Ts}) must equal estimator.control_dt ({estimator.control_dt})")
+        self.name = config.name
         self.config = config
         self.estimator = estimator
         self.nominal = nominal if nominal is not None else WinchParams()

@@ -247,7 +247,8 @@ def test_shipped_agents_respond_boundedly_to_each_input(name):
     kick. The payload's error on the odometer is the exception: a metre of it (what a 1 m setpoint
     step gives) is answered at full command by the agent's teacher (`mpc-predict`'s command
     saturates; the ff-pd law's response is 0.71), so there the action must move the correcting
-    way (against the error), by at most the action's range."""
+    way (against the error), and by at least a quarter of its range: the agent answers the error
+    rather than ignoring the input. (At most the range needs no check: ``predict`` clips.)"""
     agent = load_agent(name)
     env = AHCEnv(**{**agent.env_kwargs, "episode_s": 30.0, "noise": "low"})
     obs, _ = env.reset(seed=11)
@@ -269,7 +270,7 @@ def test_shipped_agents_respond_boundedly_to_each_input(name):
         obs, *_ = env.step(action)
     assert set(worst) == set(OBS_NAMES)
     assert max(v for key, v in worst.items() if key != CORRECTED) <= 1.0, worst
-    assert worst[CORRECTED] <= 2.0 and not wrong_way, (worst, wrong_way)
+    assert worst[CORRECTED] >= 0.5 and not wrong_way, (worst, wrong_way)
     scales = observation_scales(AHCConfig.from_kwargs(**agent.env_kwargs))[newest:newest + N_MEASUREMENTS]
     assert all(PLAUSIBLE[key] / scales[j] <= 10.0 for j, key in enumerate(OBS_NAMES))
 

@@ -1,4 +1,4 @@
-"""The causal controllers (ff-pd, lqg, mpc-predict): design checks, causality, bad input."""
+"""The causal controllers (ff-pd, lqg, mpc-predict, mpc-predict-6s): design checks, causality, bad input."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from baselines.mpc_predict import MPCPredictController
 from eval.scenarios import get_scenario
 from eval.suite import prepare
 
-CAUSAL = ("ff-pd", "lqg", "mpc-predict")
+CAUSAL = ("ff-pd", "lqg", "mpc-predict", "mpc-predict-6s")
 
 
 @pytest.fixture(scope="module")
@@ -90,13 +90,31 @@ def test_designs_on_nominal_not_on_the_true_plant(cls, moderate_inputs):
     assert not np.array_equal(default.command, informed.command)
 
 
-@pytest.mark.parametrize("name,floor", [("ff-pd", 97.0), ("lqg", 99.9), ("mpc-predict", 99.9)])
+@pytest.mark.parametrize("name,floor", [("ff-pd", 97.0), ("lqg", 99.9), ("mpc-predict", 99.9),
+                                        ("mpc-predict-6s", 99.9)])
 def test_short_moderate_run_compensates(name, floor, moderate_inputs):
     from ahc_env.metrics import score
 
     h = baselines.make(name).run(moderate_inputs)
     s = score(h.t_s, h.z_winch, h.rope, h.command, h.swash, (60.0, 150.0), 1.0)
     assert s.heave_compensation_pct > floor
+
+
+def test_longer_horizon_pays_where_the_end_stops_bind():
+    """``mpc-predict-6s`` exists because planning the swash's end stops 6 s ahead beats 4 s in a
+    saturating beam sea (seed 23, neither an evaluation, other nor selection seed, 200 s scored:
+    measured 73.22 % against 74.01); in a moderate sea, where no stop binds, the two agree."""
+    from ahc_env.metrics import score
+
+    def scored(name, prepared):
+        h = baselines.make(name).run(prepared.inputs)
+        return score(h.t_s, h.z_winch, h.rope, h.command, h.swash, prepared.scenario.window(prepared.scored_s),
+                     1.0).heave_compensation_pct
+
+    beam = prepare([get_scenario("rough-beam")], seed=23, scored_s=200.0)[0]
+    assert scored("mpc-predict-6s", beam) > scored("mpc-predict", beam) + 0.3
+    calm = prepare([get_scenario("moderate")], seed=23, scored_s=90.0)[0]
+    assert scored("mpc-predict-6s", calm) == pytest.approx(scored("mpc-predict", calm), abs=0.01)
 
 
 @pytest.mark.parametrize("name", CAUSAL)

@@ -50,10 +50,10 @@ OUTPUT_ARGS = {"rope", "command", "swash", "solve_ns", "iters", "status", "n_act
 CAUSAL = [n for n in baselines.NAMES if baselines.make(n).knowledge == "causal"]
 # The controllers whose closed loop is one of MODULES' (a new controller with its own compiled
 # loop is still covered by the reads of the truth, check 1).
-LOOP_CAUSAL = ["pd", "lqi", "mpc-causal", "smc-fd", "ff-pd", "lqg", "mpc-predict"]
+LOOP_CAUSAL = ["pd", "lqi", "mpc-causal", "smc-fd", "ff-pd", "lqg", "mpc-predict", "mpc-predict-6s"]
 LOOP_PREVIEW = ["mpc", "mpc-tuned", "smc", "smc-eq37"]
 # The causal controllers that compensate the fitted MRU's heave filter before their law reads it.
-COMPENSATING = ["ff-pd", "lqg", "mpc-predict"]
+COMPENSATING = ["ff-pd", "lqg", "mpc-predict", "mpc-predict-6s"]
 
 
 def _config(mru: str, setpoint: bool = False) -> AHCConfig:

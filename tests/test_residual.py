@@ -34,7 +34,8 @@ def beam_run():
     return prepare([get_scenario("beam-saturation")], seed=0, scored_s=200.0)[0]
 
 
-@pytest.mark.parametrize("name,tolerance", [("ff-pd", 1e-6), ("lqg", 1e-3), ("mpc-predict", 0.1)])
+@pytest.mark.parametrize("name,tolerance", [("ff-pd", 1e-6), ("lqg", 1e-3), ("mpc-predict", 0.1),
+                                            ("mpc-predict-6s", 0.1)])
 def test_stepped_controller_scores_as_its_compiled_loop(name, tolerance, beam_run):
     """Same update (causal_update) on the same odometer, fed from the float32 observation: the
     same score to ``tolerance`` points (measured: 0 for ff-pd and lqg, +0.07 for the MPC, whose

@@ -25,7 +25,7 @@ a slight sea's small commands are fitted as closely, relatively, as a rough sea'
 10; README "Distillation, chosen by measurement").
 
 The student is causal as its teacher is: both read the same observation, and the teacher must be
-a causal controller (``ff-pd``, ``lqg`` or ``mpc-predict``), designed on the nominal winch.
+a causal controller (``ff-pd``, ``lqg``, ``mpc-predict`` or ``mpc-predict-6s``), designed on the nominal winch.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ class DistillConfig:
     Attributes
     ----------
     teacher : str
-        The causal controller imitated (``ff-pd``, ``lqg`` or ``mpc-predict``).
+        The causal controller imitated (``ff-pd``, ``lqg``, ``mpc-predict`` or ``mpc-predict-6s``).
     iterations : int
         DAgger iterations (each one rollout, then one fit on every label so far).
     env_steps : int
