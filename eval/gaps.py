@@ -140,7 +140,7 @@ def headline_text(rank_rows: Sequence[dict[str, Any]], table: dict[str, dict[str
             mine, theirs = table.get(r["policy"], {}), table.get(ref["policy"], {})
             common = [sc for sc in mine if sc in theirs]
             wins = sum(mine[sc] > theirs[sc] for sc in common)
-            text += f", better in {wins} of {len(common)} scenarios"
+            text += f", better than it in {wins} of {len(common)} scenarios"
         each.append(text)
     parts.append(f"Learned policies against the best causal classical controller {ref['policy']} "
                  f"({_pct(ref['composite_pct'])}): " + "; ".join(each) + ".")

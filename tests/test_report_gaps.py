@@ -101,10 +101,10 @@ def test_headline_names_the_classes_and_each_agents_gap():
     assert head.startswith("Best causal policy mine (91.00%) trails the best preview policy mpc (99.00%, 0 s "
                            "preview). Physical limit (oracle): 100.00%.")
     comp = (96.0 + 80.0 * (N - 2)) / N
-    assert (f"against the best causal classical controller lqg (90.00%): mine 91.00%, 1.00 pp ahead, better in "
-            f"{N} of {N} scenarios; ppo@1234abcd {comp:.2f}%, {90.0 - comp:.2f} pp behind, better in 1 of {N} "
+    assert (f"against the best causal classical controller lqg (90.00%): mine 91.00%, 1.00 pp ahead, better than it in "
+            f"{N} of {N} scenarios; ppo@1234abcd {comp:.2f}%, {90.0 - comp:.2f} pp behind, better than it in 1 of {N} "
             "scenarios;") in head
-    assert "better in" not in report.headline(ranked)  # without the rows: composites only
+    assert "better than it in" not in report.headline(ranked)  # without the rows: composites only
 
 
 def test_report_and_cli_show_the_gaps(tmp_path, capsys):
