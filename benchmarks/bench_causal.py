@@ -1,4 +1,4 @@
-"""Benchmark: real-time factor of the causal controllers (ff-pd, lqg, mpc-predict) on a 1060 s
+"""Benchmark: real-time factor of the causal controllers (ff-pd, lqg, the MPCs) on a 1060 s
 record (1 ms plant), against the paper's PD in the same run, and the predictor's update cost.
 
 Real-time factor = simulated seconds / wall seconds of the closed loop (best of ``--repeats``
@@ -58,9 +58,9 @@ def main() -> None:
     inputs = episode_loop_inputs(episode, config.sim_dt, config.episode_s)
     simulated = inputs.t_s[-1]
     print(f"{args.sea}, {simulated:g} s simulated at a {inputs.dt_s * 1e3:g} ms plant step")
-    print(f"{'controller':<12} {'wall s':>8} {'real-time x':>12} {'vs pd':>7}")
+    print(f"{'controller':<14} {'wall s':>8} {'real-time x':>12} {'vs pd':>7}")
     rtf = {}
-    for name in ("pd", "ff-pd", "lqg", "mpc-predict"):
+    for name in ("pd", "ff-pd", "lqg", "mpc-predict", "mpc-predict-6s"):
         controller = baselines.make(name)
         controller.run(inputs)
         walls = []
@@ -69,7 +69,7 @@ def main() -> None:
             controller.run(inputs)
             walls.append(time.perf_counter() - t0)
         rtf[name] = simulated / min(walls)
-        print(f"{name:<12} {min(walls):8.4f} {rtf[name]:12.0f} {rtf[name] / rtf['pd']:7.2f}")
+        print(f"{name:<14} {min(walls):8.4f} {rtf[name]:12.0f} {rtf[name] / rtf['pd']:7.2f}")
 
     z = episode.net_heave.evaluate(np.arange(0.0, simulated, 0.05), 0)
     pred = ARPredictor()
