@@ -58,8 +58,8 @@ def _lqg(nominal: WinchParams) -> Controller:
 
 def _mpc_predict(name: str) -> Builder:
     def build(nominal: WinchParams) -> Controller:
-        from baselines.mpc_predict import PREDICT, PREDICT_6S, MPCPredictController
-        return MPCPredictController({c.name: c for c in (PREDICT, PREDICT_6S)}[name], nominal=nominal)
+        from baselines.mpc_predict import CONFIGS, MPCPredictController
+        return MPCPredictController(CONFIGS[name], nominal=nominal)
     return build
 
 

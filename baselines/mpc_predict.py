@@ -32,8 +32,11 @@ PREDICT = replace(TUNED, name="mpc-predict", preview=True, Np=80, Nc=40)
 #: seeds 0-9 nor the other seeds 10-14), rough-beam / beam-saturation / offset-90: Np 80, Nc 40
 #: 67.68 / 78.57 / 83.87 %; Np 120, Nc 60 68.70 / 78.87 / 83.93; Np 160, Nc 80 68.44 / 78.71 /
 #: 84.05; Np 120, Nc 40 68.49 / 78.39 / 82.95. The weights (``r`` 0 to 1e-4, ``q`` 1 to 49) moved
-#: rough-beam by under 0.03. Its QP has 60 moves against 40, about twice the compute per update.
+#: rough-beam by under 0.03. Its QP has 60 moves against 40: 2.3 times the compute in a moderate
+#: sea, 4-5 times where the stops bind (``benchmarks/bench_causal.py``).
 PREDICT_6S = replace(PREDICT, name="mpc-predict-6s", Np=120, Nc=60)
+#: The registered ``mpc-predict`` variants by name.
+CONFIGS = {c.name: c for c in (PREDICT, PREDICT_6S)}
 
 
 class MPCPredictController(Controller):

@@ -51,9 +51,10 @@ AHC_TRAIN_KEYS = {
     # is not moved by the advantages of an untrained value function. An int >= 0.
     "critic_warmup": int,
     # {base: NAME, scale: FRACTION[, mru: SENSOR]}: a residual agent; the env applies the causal
-    # controller NAME (ff-pd, lqg, mpc-predict or mpc-predict-6s, stepped from the observation) plus FRACTION times
-    # the agent's action (baselines/observation_stepper.py, train/wrappers.py::ResidualVecEnv); with
-    # mru, the correction is for that motion sensor alone (every training episode must have it).
+    # controller NAME (ff-pd, lqg, mpc-predict or mpc-predict-6s, stepped from the observation)
+    # plus FRACTION times the agent's action (baselines/observation_stepper.py,
+    # train/wrappers.py::ResidualVecEnv); with mru, the correction is for that motion sensor alone
+    # (every training episode must have it).
     "residual": dict,
     # {teacher: NAME[, iterations, env_steps, ...]}: before RL, the actor is fitted to the causal
     # controller NAME by DAgger on the training env (train/distill.py, DistillConfig's fields).

@@ -25,7 +25,8 @@ a slight sea's small commands are fitted as closely, relatively, as a rough sea'
 10; README "Distillation, chosen by measurement").
 
 The student is causal as its teacher is: both read the same observation, and the teacher must be
-a causal controller (``ff-pd``, ``lqg``, ``mpc-predict`` or ``mpc-predict-6s``), designed on the nominal winch.
+a causal controller (``ff-pd``, ``lqg``, ``mpc-predict`` or ``mpc-predict-6s``), designed on the
+nominal winch.
 """
 
 from __future__ import annotations
