@@ -72,7 +72,7 @@ def test_stepper_and_residual_refuse_what_they_cannot_run():
         CausalStepper(baselines.make("ff-pd"), AHCConfig.from_kwargs(control_dt=0.1), 1)
     with pytest.raises(ValueError, match=r"obs must have shape \(2, 11 or more\)"):
         CausalStepper(baselines.make("ff-pd"), config, 2).command(np.zeros((3, 12)))
-    with pytest.raises(ValueError, match=r"residual base must be one of \['ff-pd', 'lqg', 'mpc-predict'\]"):
+    with pytest.raises(ValueError, match=r"residual base must be one of \['ff-pd', 'lqg', 'mpc-predict', 'mpc-predict-6s'\]"):
         check_residual({"base": "pd", "scale": 0.1}, "card")
     with pytest.raises(ValueError, match=r"scale must be a number in \(0, 1\]"):
         check_residual({"base": "lqg", "scale": 2.0}, "card")
