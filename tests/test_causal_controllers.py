@@ -104,12 +104,11 @@ def test_longer_horizon_pays_where_the_end_stops_bind():
     """``mpc-predict-6s`` exists because planning the swash's end stops 6 s ahead beats 4 s in a
     saturating beam sea (seed 23, neither an evaluation, other nor selection seed, 200 s scored:
     measured 73.22 % against 74.01); in a moderate sea, where no stop binds, the two agree."""
-    from ahc_env.metrics import score
+    from eval.policies import resolve_policy
+    from eval.runners import run_controller
 
     def scored(name, prepared):
-        h = baselines.make(name).run(prepared.inputs)
-        return score(h.t_s, h.z_winch, h.rope, h.command, h.swash, prepared.scenario.window(prepared.scored_s),
-                     1.0).heave_compensation_pct
+        return run_controller(resolve_policy(name), prepared, keep_plot=False).metrics["heave_compensation_pct"]
 
     beam = prepare([get_scenario("rough-beam")], seed=23, scored_s=200.0)[0]
     assert scored("mpc-predict-6s", beam) > scored("mpc-predict", beam) + 0.3
