@@ -60,7 +60,7 @@ class CausalStepper:
 
     Parameters
     ----------
-    controller : ff-pd, lqg, mpc-predict or mpc-predict-6s
+    controller : one of :data:`RESIDUAL_BASES`
         A controller with ``causal_law()`` (:class:`~baselines.causal_loop.CausalLaw`) and
         ``nominal`` (its design winch), as :func:`baselines.make` builds them.
     config : AHCConfig
@@ -73,7 +73,7 @@ class CausalStepper:
         law_of = getattr(controller, "causal_law", None)
         if law_of is None:
             raise ValueError(f"controller {getattr(controller, 'name', controller)!r} is not a causal controller "
-                             "with a stepping law; use ff-pd, lqg, mpc-predict or mpc-predict-6s")
+                             f"with a stepping law; use one of {', '.join(RESIDUAL_BASES)}")
         law: CausalLaw = law_of()
         if abs(law.control_dt - config.control_dt) > 1e-12:
             raise ValueError(f"controller {controller.name!r} runs every {law.control_dt} s but the env's control_dt "

@@ -51,7 +51,7 @@ AHC_TRAIN_KEYS = {
     # is not moved by the advantages of an untrained value function. An int >= 0.
     "critic_warmup": int,
     # {base: NAME, scale: FRACTION[, mru: SENSOR]}: a residual agent; the env applies the causal
-    # controller NAME (ff-pd, lqg, mpc-predict or mpc-predict-6s, stepped from the observation)
+    # controller NAME (baselines.observation_stepper.RESIDUAL_BASES, stepped from the observation)
     # plus FRACTION times the agent's action (baselines/observation_stepper.py,
     # train/wrappers.py::ResidualVecEnv); with mru, the correction is for that motion sensor alone
     # (every training episode must have it).

@@ -25,7 +25,7 @@ a slight sea's small commands are fitted as closely, relatively, as a rough sea'
 10; README "Distillation, chosen by measurement").
 
 The student is causal as its teacher is: both read the same observation, and the teacher must be
-a causal controller (``ff-pd``, ``lqg``, ``mpc-predict`` or ``mpc-predict-6s``), designed on the
+a causal controller (one of :data:`baselines.observation_stepper.RESIDUAL_BASES`), designed on the
 nominal winch.
 """
 
@@ -46,7 +46,7 @@ class DistillConfig:
     Attributes
     ----------
     teacher : str
-        The causal controller imitated (``ff-pd``, ``lqg``, ``mpc-predict`` or ``mpc-predict-6s``).
+        The causal controller imitated (one of ``RESIDUAL_BASES``: ``ff-pd``, ``lqg``, the MPCs).
     iterations : int
         DAgger iterations (each one rollout, then one fit on every label so far).
     env_steps : int
