@@ -1,9 +1,8 @@
-# ppo-distill.yml with the teacher mpc-predict-6s (mpc-predict planning 6 s ahead, the strongest
-# causal controller since 0.8) and the forecast over its 6 s horizon (24 x 0.25 s). Not shipped: a
-# pilot (seed 0, the distillation alone) scored validation 90.50 (the shipped config: 90.49) and,
-# on selection seeds 20-22, rough-beam +0.70, beam-saturation +0.13, offset-90 -0.16, slight -0.07
-# against the shipped config's student (README "Distillation, chosen by measurement").
-# ahc-train --algo ppo --config train/hyperparams/ppo-distill-6s.yml --seeds 0,1,2 --out runs/ppo-6s
+# The shipped agent since 0.9: ppo-distill.yml (0.6-0.8's) with the teacher mpc-predict-6s
+# (mpc-predict planning 6 s ahead, the strongest causal controller since 0.8) and the forecast over
+# its 6 s horizon (24 x 0.25 s). Best validation means 90.50 / 90.58 / 90.47 for seeds 0 / 1 / 2
+# (ppo-distill.yml: 90.52 / 90.41 / 90.47); the median, ppo-s0, ships (README "Trained agents").
+# ahc-train --algo ppo --config train/hyperparams/ppo-distill-6s.yml --seeds 0,1,2 --out runs/ppo-6s --plot
 AHC-v0:
   n_envs: 16
   n_timesteps: !!float 5e5
