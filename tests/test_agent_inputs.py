@@ -235,50 +235,60 @@ def test_symmetric_extractor_is_odd_with_biases(activation):
 PLAUSIBLE = {"rope_measured": 1.0, "swash_angle": 0.2, "pressure": 0.1, "rope_speed": 0.2, "net_heave": 1.0,
              "net_heave_velocity": 0.5, "net_heave_acceleration": 0.5, "payload_estimate": 1.0, "setpoint": 1.0,
              "payload_error": 1.0, "rope_odometer": 1.0, "payload_error_odometer": 1.0}
+#: The payload's error on the odometer, which a setpoint step moves by its size and the teacher's
+#: rope filter corrects on (the encoder's error enters it as a small, filtered term).
+CORRECTED = "payload_error_odometer"
 #: What a setpoint step of +1 m moves in the observation: the setpoint, and both payload errors
 #: the other way (the payload has not moved yet).
-SETPOINT_STEP = {"setpoint": 1.0, "payload_error": -1.0, "payload_error_odometer": -1.0}
+SETPOINT_STEP = {"setpoint": 1.0, "payload_error": -1.0, CORRECTED: -1.0}
 
 
 @pytest.mark.parametrize("name", sorted(shipped_agents()))
 def test_shipped_agents_respond_boundedly_to_each_input(name):
-    """Each input of the newest frame moved alone by a plausible amount moves the action by at most
-    half its range, and its normalised value by at most the clip: no input can be a full-scale
-    kick. A 1 m setpoint step (the setpoint and both payload errors moved together, as a step
-    moves them) must move the action the correcting way by at least half of what the ``ff-pd``
-    law answers it with (its payload-error gain over ``command_scale``): the agent answers the
-    error rather than ignoring it. (At most the range needs no check: ``predict`` clips.)"""
+    """Each input of the newest frame moved by a plausible amount moves the action by at most
+    half its range and its normalised value by at most the clip: no input can be a full-scale
+    kick. The payload's error on the odometer is the exception: a metre of it (what a 1 m setpoint
+    step gives) is answered at full command by the agent's teacher (`mpc-predict`'s command
+    saturates; the ff-pd law's response is 0.71), so there the action must move the correcting
+    way (against the error), and by at least a quarter of its range: the agent answers the error
+    rather than ignoring the input. A 1 m setpoint step (the setpoint and both payload errors moved
+    together, as a step moves them) must move the action the correcting way by at least half of
+    what the ``ff-pd`` law answers it with (its payload-error gain over ``command_scale``). (At
+    most the range needs no check: ``predict`` clips.)"""
     from train.warm_start import ff_pd_observation_weights
 
     agent = load_agent(name)
-    config = AHCConfig.from_kwargs(**agent.env_kwargs)
     env = AHCEnv(**{**agent.env_kwargs, "episode_s": 30.0, "noise": "low"})
     obs, _ = env.reset(seed=11)
     history = int(agent.env_kwargs.get("obs_history", 1))
     newest = (history - 1) * N_MEASUREMENTS
-    index = {key: newest + j for j, key in enumerate(OBS_NAMES)}
-    ff_pd_answer = -float(ff_pd_observation_weights(config)[index["payload_error_odometer"]])
-    assert ff_pd_answer > 0.0
-    worst, weakest_answer = {}, np.inf
+    ff_pd_answer = -float(ff_pd_observation_weights(AHCConfig.from_kwargs(**agent.env_kwargs))
+                          [newest + OBS_NAMES.index(CORRECTED)])
+    worst, wrong_way, weakest_step_answer = {}, [], np.inf
     for k in range(400):
         action, _ = agent.predict(obs, deterministic=True)
         if k % 40 == 39:
-            for sign in (1.0, -1.0):
-                for key in OBS_NAMES:
+            for j, key in enumerate(OBS_NAMES):
+                for sign in (1.0, -1.0):
                     moved = obs.copy()
-                    moved[index[key]] += sign * PLAUSIBLE[key]
+                    moved[newest + j] += sign * PLAUSIBLE[key]
                     changed, _ = agent.predict(moved, deterministic=True)
-                    worst[key] = max(worst.get(key, 0.0), abs(float(changed[0]) - float(action[0])))
+                    delta = float(changed[0]) - float(action[0])
+                    worst[key] = max(worst.get(key, 0.0), abs(delta))
+                    if key == CORRECTED and delta * sign > 0:
+                        wrong_way.append((k, key, sign, delta))
+            for sign in (1.0, -1.0):
                 stepped = obs.copy()
                 for key, size in SETPOINT_STEP.items():
-                    stepped[index[key]] += sign * size
+                    stepped[newest + OBS_NAMES.index(key)] += sign * size
                 changed, _ = agent.predict(stepped, deterministic=True)
-                weakest_answer = min(weakest_answer, sign * (float(changed[0]) - float(action[0])))
+                weakest_step_answer = min(weakest_step_answer, sign * (float(changed[0]) - float(action[0])))
         obs, *_ = env.step(action)
     assert set(worst) == set(OBS_NAMES)
-    assert max(worst.values()) <= 1.0, worst
-    assert weakest_answer >= 0.5 * ff_pd_answer, (weakest_answer, ff_pd_answer)
-    scales = observation_scales(config)[newest:newest + N_MEASUREMENTS]
+    assert max(v for key, v in worst.items() if key != CORRECTED) <= 1.0, worst
+    assert worst[CORRECTED] >= 0.5 and not wrong_way, (worst, wrong_way)
+    assert ff_pd_answer > 0.0 and weakest_step_answer >= 0.5 * ff_pd_answer, (weakest_step_answer, ff_pd_answer)
+    scales = observation_scales(AHCConfig.from_kwargs(**agent.env_kwargs))[newest:newest + N_MEASUREMENTS]
     assert all(PLAUSIBLE[key] / scales[j] <= 10.0 for j, key in enumerate(OBS_NAMES))
 
 

@@ -1,7 +1,9 @@
-# The shipped agent since 0.9: ppo-distill.yml (0.6-0.8's) with the teacher mpc-predict-6s
-# (mpc-predict planning 6 s ahead, the strongest causal controller since 0.8) and the forecast over
-# its 6 s horizon (24 x 0.25 s). Best validation means 90.50 / 90.58 / 90.47 for seeds 0 / 1 / 2
-# (ppo-distill.yml: 90.52 / 90.41 / 90.47); the median, ppo-s0, ships (README "Trained agents").
+# ppo-distill.yml with the teacher mpc-predict-6s (mpc-predict planning 6 s ahead, the strongest
+# causal controller since 0.8) and the forecast over its 6 s horizon (24 x 0.25 s). Not shipped.
+# Three seeds: best validation means 90.50 / 90.58 / 90.47 (the shipped config: 90.52 / 90.41 /
+# 90.47), composites over evaluation seeds 0-9 94.90 / 94.94 / 94.88 (shipped: 94.89 / 94.83 /
+# 94.86), but lower on the held-out conditions, where the AR predictor's unstable refits in long
+# swells cost it more (README "A stronger teacher", "A defect found here").
 # ahc-train --algo ppo --config train/hyperparams/ppo-distill-6s.yml --seeds 0,1,2 --out runs/ppo-6s --plot
 AHC-v0:
   n_envs: 16

@@ -1,5 +1,4 @@
-# The shipped agent of 0.6-0.8 (0.9 ships ppo-distill-6s.yml, its copy with the teacher mpc-predict-6s):
-# ppo.yml's mix, first distilled from mpc-predict by DAgger
+# The shipped agent since 0.6: ppo.yml's mix, first distilled from mpc-predict by DAgger
 # (train/distill.py), then PPO; the best checkpoint by validation is kept (README "Trained agents").
 # ahc-train --algo ppo --config train/hyperparams/ppo-distill.yml --seeds 0,1,2 --out runs/ppo
 # What differs from ppo.yml, and why:
