@@ -116,6 +116,18 @@ def test_longer_horizon_pays_where_the_end_stops_bind():
     assert scored("mpc-predict-6s", calm) == pytest.approx(scored("mpc-predict", calm), abs=0.01)
 
 
+def test_predictive_mpcs_ride_through_the_long_swell_that_broke_least_squares():
+    """In a 17 s swell (Hs 2 m, head seas, other seed 12) the predictor's refit at 990 s went
+    unstable before its fit was made stable (a pole of modulus 1.74): ``mpc-predict`` scored
+    -203 % and ``mpc-predict-6s`` -243 % (README "A defect found here"); ``lqg`` 99.99."""
+    from eval.policies import resolve_policy
+    from eval.runners import run_controller
+
+    swell = prepare([get_scenario("moderate", hs=2.0, tp=17.0, heading=180.0)], seed=12, scored_s=1000.0)[0]
+    for name in ("mpc-predict", "mpc-predict-6s"):
+        assert run_controller(resolve_policy(name), swell, keep_plot=False).metrics["heave_compensation_pct"] > 99.0
+
+
 @pytest.mark.parametrize("name", CAUSAL)
 def test_nan_measurements_raise(name, moderate_inputs):
     noise = moderate_inputs.noise.copy()

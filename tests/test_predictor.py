@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from ahc_env.envs.core import N_MEASUREMENTS
-from ahc_env.sensors.predictor import ARPredictor, ar_forecast_nb, forecast_errors
+from ahc_env.sensors.predictor import (ARPredictor, ar_fit_nb, ar_forecast_nb, forecast_errors,
+                                       householder_lstsq_nb, stabilise_ar_nb)
 
 
 def _ar_process(coef: np.ndarray, n: int, seed: int) -> np.ndarray:
@@ -54,6 +55,59 @@ def test_refit_tracks_a_changed_process_and_kernel_matches_class():
     out = np.empty(7)
     ar_forecast_nb(pred.coef, pred.lags, out, np.empty(2))
     np.testing.assert_array_equal(out, pred.forecast(7))
+
+
+def _ar_from_poles(poles) -> np.ndarray:
+    return -np.real(np.poly(poles))[1:]
+
+
+def _max_pole(coef: np.ndarray) -> float:
+    return float(np.max(np.abs(np.roots(np.concatenate([[1.0], -coef])))))
+
+
+def test_stabilise_reflects_poles_outside_the_unit_circle_and_leaves_stable_models_alone():
+    stable = _ar_from_poles([0.95 * np.exp(0.3j), 0.95 * np.exp(-0.3j), 0.5])
+    kept = stable.copy()
+    stabilise_ar_nb(kept)
+    np.testing.assert_array_equal(kept, stable)
+    # a real pole at 1.25 and a complex pair of modulus 1.1: reflected to 0.8 and 1 / 1.1
+    unstable = _ar_from_poles([1.25, 1.1 * np.exp(0.4j), 1.1 * np.exp(-0.4j), 0.5])
+    stabilise_ar_nb(unstable)
+    expected = [0.8, np.exp(0.4j) / 1.1, np.exp(-0.4j) / 1.1, 0.5]
+    np.testing.assert_allclose(np.sort_complex(np.roots(np.concatenate([[1.0], -unstable]))),
+                               np.sort_complex(np.array(expected)), atol=1e-12)
+
+
+def _long_swell_z20(seed: int) -> np.ndarray:
+    """The 20 Hz net heave of the 15 s swell (Hs 2.5 m, 150 deg) on which least squares went
+    unstable (README "A defect found here")."""
+    from eval.scenarios import get_scenario
+    from eval.suite import prepare
+
+    prepared = prepare([get_scenario("moderate", hs=2.5, tp=15.0, heading=150.0)], seed, 1000.0)[0]
+    return np.asarray(prepared.inputs.z_winch)[:: int(round(0.05 / prepared.inputs.dt_s))]
+
+
+def test_fit_of_a_long_swell_is_stable_where_least_squares_is_not():
+    """The refit window of 870-990 s: the least-squares solution has a pole of modulus about 1.5,
+    whose 6 s forecast runs to kilometres; the fit's model is stable, its 6 s forecast stays
+    within the swell's own range, and its 4 s forecast is as close to the truth."""
+    z = _long_swell_z20(10)
+    window, order = z[17400:19800], 12
+    X = np.column_stack([window[order - 1 - j:-1 - j] for j in range(order)])
+    least_squares = householder_lstsq_nb(X.copy(), window[order:].copy())
+    assert _max_pole(least_squares) > 1.4
+    coef = np.zeros(order)
+    ar_fit_nb(window.copy(), order, coef)
+    assert _max_pole(coef) <= 1.0
+    lags = window[::-1][:order].copy()
+    stable, raw = np.empty(120), np.empty(120)
+    ar_forecast_nb(coef, lags, stable, np.empty(order))
+    ar_forecast_nb(least_squares, lags, raw, np.empty(order))
+    truth = z[19800:19920]
+    assert np.max(np.abs(raw)) > 1e3
+    assert np.max(np.abs(stable)) < 2.0 * np.max(np.abs(window))
+    assert np.sqrt(np.mean((stable[:80] - truth[:80]) ** 2)) < 0.05
 
 
 def test_forecast_error_grows_with_horizon_on_a_wave_like_record():

@@ -16,6 +16,14 @@ normal equations, because at 20 Hz a wave record's lagged samples are nearly col
 :meth:`ARPredictor.forecast` iterates the model over the horizon from the latest ``p`` samples
 (the certainty-equivalent ``h``-step forecast: unknown future innovations set to zero).
 
+Least squares does not keep the model stable. On the smooth records of a long swell it can put a
+pole well outside the unit circle (modulus 1.45-2.25 in 15-17 s swells, README "A defect found
+here"); the forecast then holds to a few seconds ahead and explodes beyond (10^5 m at 6 s), and a
+controller planning on it fails. So every fit reflects the poles outside the unit circle to
+``1 / conj(pole)`` (:func:`stabilise_ar_nb`; MATLAB's ``polystab``): a wave record is a
+stationary process, whose AR model is stable, and the reflected polynomial keeps the fitted
+spectrum's shape (``|A(e^{jw})|`` up to a constant factor). A stable fit is left as it is, bit for bit.
+
 Nothing here knows the sea state: the model is the same for every scenario and learns only
 from the samples it is given.
 
@@ -35,7 +43,7 @@ import numba
 import numpy as np
 
 __all__ = ["ARPredictor", "ar_fit_nb", "ar_refit_nb", "ar_update_nb", "ar_forecast_nb", "forecast_errors",
-           "householder_lstsq_nb", "predicted_preview"]
+           "householder_lstsq_nb", "predicted_preview", "stabilise_ar_nb"]
 
 #: Default model order and sample time: AR(12) at 20 Hz (0.6 s of lags).
 DEFAULT_ORDER = 12
@@ -85,11 +93,46 @@ def householder_lstsq_nb(X, y):
 
 
 @numba.njit(cache=True)
+def stabilise_ar_nb(coef):
+    """Reflect every pole of the AR model ``coef`` (``a_1 .. a_p``) outside the unit circle to
+    ``1 / conj(pole)``, in place; a model without one is left untouched.
+
+    The poles are the eigenvalues of the model's companion matrix (complex arithmetic, as numba's
+    ``eigvals`` keeps the input's domain); the coefficients are rebuilt from the reflected poles as
+    ``1 - a_1 q^-1 - ... - a_p q^-p = prod_i (1 - r_i q^-1)``, whose imaginary parts cancel in
+    conjugate pairs.
+    """
+    p = coef.shape[0]
+    C = np.zeros((p, p), dtype=np.complex128)
+    for j in range(p):
+        C[0, j] = coef[j]
+    for i in range(1, p):
+        C[i, i - 1] = 1.0
+    roots = np.linalg.eigvals(C)
+    changed = False
+    for i in range(p):
+        r = abs(roots[i])
+        if r > 1.0:
+            roots[i] = roots[i] / (r * r)
+            changed = True
+    if not changed:
+        return
+    poly = np.zeros(p + 1, dtype=np.complex128)
+    poly[0] = 1.0
+    for i in range(p):
+        for k in range(i + 1, 0, -1):
+            poly[k] = poly[k] - roots[i] * poly[k - 1]
+    for j in range(p):
+        coef[j] = -poly[j + 1].real
+
+
+@numba.njit(cache=True)
 def ar_fit_nb(history, order, coef):
     """Least-squares AR(``order``) fit of ``history`` (oldest first) into ``coef`` (order,).
 
     Solved by Householder QR (:func:`householder_lstsq_nb`), not normal equations: at 20 Hz the
-    lagged samples of a wave record are nearly collinear. Returns the rms one-step residual.
+    lagged samples of a wave record are nearly collinear; then made stable
+    (:func:`stabilise_ar_nb`). Returns the rms one-step residual of the stable model.
     """
     n = history.shape[0] - order
     X = np.empty((n, order))
@@ -100,6 +143,7 @@ def ar_fit_nb(history, order, coef):
         for j in range(order):
             X[i, j] = history[t - 1 - j]
     sol = householder_lstsq_nb(X.copy(), y.copy())
+    stabilise_ar_nb(sol)
     res = 0.0
     for i in range(n):
         e = y[i]
