@@ -249,9 +249,9 @@ def test_shipped_agents_respond_boundedly_to_each_input(name):
     half its range and its normalised value by at most the clip: no input can be a full-scale
     kick. The payload's error on the odometer is the exception: a metre of it (what a 1 m setpoint
     step gives) is answered at full command by the agent's teacher (`mpc-predict`'s command
-    saturates; the ff-pd law's response is 0.71), so there the action must move the correcting
-    way (against the error), and by at least a quarter of its range: the agent answers the error
-    rather than ignoring the input. A 1 m setpoint step (the setpoint and both payload errors moved
+    saturates; the ff-pd law's response is 0.71 at ``command_scale`` 5, 0.18 at 20), so there the
+    action must move the correcting way (against the error), and by at least a quarter of its
+    range: the agent answers the error rather than ignoring the input. A 1 m setpoint step (the setpoint and both payload errors moved
     together, as a step moves them) must move the action the correcting way by at least half of
     what the ``ff-pd`` law answers it with (its payload-error gain over ``command_scale``). (At
     most the range needs no check: ``predict`` clips.)"""
