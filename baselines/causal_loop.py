@@ -90,8 +90,8 @@ def causal_update(law, s, z, v, a, swash, pressure, speed, ym, odo, est,
     count += 1
     if law != LAW_FF_PD:
         if count == n_fit or (fitted and refit_every > 0 and (count - n_fit) % refit_every == 0):
-            # a stable model (ahc_env.sensors.predictor.stabilise_ar_nb): the MPC's 6 s preview
-            # cannot explode on a least-squares pole outside the unit circle
+            # a stable model (ahc_env.sensors.predictor.stabilise_ar_nb): the forecast the MPCs
+            # preview and lqg's wave model cannot explode on a least-squares pole outside the circle
             ar_refit_nb(ar_coef, ring, count, p, scratch)
             fitted = True
             est[EST_FITS] += 1.0

@@ -33,8 +33,8 @@ import baselines
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import PRESSURE_SCALE_PA, observation_names
 from ahc_env.sensors.mru import MRU_PRESETS
-# causal_update is compiled into this module's kernels: numba's cache does not see a change in
-# the modules it calls, so an edit there (the predictor's stable fit, 0.9) needs this file touched too
+# causal_update (and the predictor's refit inside it) is compiled into this module's kernels, and
+# numba's on-disk cache does not see edits to the modules they call: after one, clear __pycache__
 from baselines.causal_loop import EST_SIZE, CausalLaw, causal_update
 from baselines.qp import qp_workspace_nb
 

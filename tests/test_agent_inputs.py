@@ -258,12 +258,12 @@ def test_shipped_agents_respond_boundedly_to_each_input(name):
     from train.warm_start import ff_pd_observation_weights
 
     agent = load_agent(name)
+    config = AHCConfig.from_kwargs(**agent.env_kwargs)
     env = AHCEnv(**{**agent.env_kwargs, "episode_s": 30.0, "noise": "low"})
     obs, _ = env.reset(seed=11)
     history = int(agent.env_kwargs.get("obs_history", 1))
     newest = (history - 1) * N_MEASUREMENTS
-    ff_pd_answer = -float(ff_pd_observation_weights(AHCConfig.from_kwargs(**agent.env_kwargs))
-                          [newest + OBS_NAMES.index(CORRECTED)])
+    ff_pd_answer = -float(ff_pd_observation_weights(config)[newest + OBS_NAMES.index(CORRECTED)])
     worst, wrong_way, weakest_step_answer = {}, [], np.inf
     for k in range(400):
         action, _ = agent.predict(obs, deterministic=True)
@@ -288,7 +288,7 @@ def test_shipped_agents_respond_boundedly_to_each_input(name):
     assert max(v for key, v in worst.items() if key != CORRECTED) <= 1.0, worst
     assert worst[CORRECTED] >= 0.5 and not wrong_way, (worst, wrong_way)
     assert ff_pd_answer > 0.0 and weakest_step_answer >= 0.5 * ff_pd_answer, (weakest_step_answer, ff_pd_answer)
-    scales = observation_scales(AHCConfig.from_kwargs(**agent.env_kwargs))[newest:newest + N_MEASUREMENTS]
+    scales = observation_scales(config)[newest:newest + N_MEASUREMENTS]
     assert all(PLAUSIBLE[key] / scales[j] <= 10.0 for j, key in enumerate(OBS_NAMES))
 
 

@@ -20,10 +20,18 @@ def _ar_process(coef: np.ndarray, n: int, seed: int) -> np.ndarray:
     return z[500:]
 
 
+def _ar_from_poles(poles) -> np.ndarray:
+    return -np.real(np.poly(poles))[1:]
+
+
+def _max_pole(coef: np.ndarray) -> float:
+    return float(np.max(np.abs(np.roots(np.concatenate([[1.0], -coef])))))
+
+
 def test_recovers_known_ar_coefficients():
     # two damped resonances (poles 0.95 e^{+-0.3i}, 0.9 e^{+-1.1i}): a stable AR(4)
     poles = [0.95 * np.exp(0.3j), 0.95 * np.exp(-0.3j), 0.9 * np.exp(1.1j), 0.9 * np.exp(-1.1j)]
-    coef = -np.real(np.poly(poles))[1:]
+    coef = _ar_from_poles(poles)
     z = _ar_process(coef, 40000, seed=3)
     pred = ARPredictor(order=4, dt_s=1.0).fit(z)
     np.testing.assert_allclose(pred.coef, coef, atol=0.01)
@@ -55,14 +63,6 @@ def test_refit_tracks_a_changed_process_and_kernel_matches_class():
     out = np.empty(7)
     ar_forecast_nb(pred.coef, pred.lags, out, np.empty(2))
     np.testing.assert_array_equal(out, pred.forecast(7))
-
-
-def _ar_from_poles(poles) -> np.ndarray:
-    return -np.real(np.poly(poles))[1:]
-
-
-def _max_pole(coef: np.ndarray) -> float:
-    return float(np.max(np.abs(np.roots(np.concatenate([[1.0], -coef])))))
 
 
 def test_stabilise_reflects_poles_outside_the_unit_circle_and_leaves_stable_models_alone():
