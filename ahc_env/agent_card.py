@@ -275,7 +275,9 @@ def read_card(path: str | os.PathLike[str]) -> dict[str, Any]:
 def write_card(zip_path: str | os.PathLike[str], card: dict[str, Any]) -> Path:
     """Write ``card`` beside ``zip_path`` (numpy scalars and arrays as JSON numbers/lists)."""
     out = Path(zip_path).with_suffix(".json")
-    out.write_text(json.dumps(card, indent=2, default=_json_default) + "\n")
+    partial = out.with_name(out.name + ".partial")  # replaced in one step: never a half-written card
+    partial.write_text(json.dumps(card, indent=2, default=_json_default) + "\n")
+    os.replace(partial, out)
     return out
 
 

@@ -175,7 +175,8 @@ def _class_name(text: str) -> str:
 
 #: The project's own policy classes a zip or a config may name, ``(module, class name, algorithm)``:
 #: imported by name, as the algorithms' policy aliases are, never unpickled.
-PROJECT_POLICY_CLASSES = (("train.recurrent_policies", "SkipLstmPolicy", "recurrentppo"),)
+PROJECT_POLICY_CLASSES = (("train.recurrent_policies", "SkipLstmPolicy", "recurrentppo"),
+                          ("train.policies", "BoostedActorCriticPolicy", "ppo"))
 
 
 def project_policy_classes(name: str | None = None, module: str | None = None) -> list[type]:

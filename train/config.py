@@ -59,6 +59,10 @@ AHC_TRAIN_KEYS = {
     # {teacher: NAME[, iterations, env_steps, ...]}: before RL, the actor is fitted to the causal
     # controller NAME by DAgger on the training env (train/distill.py, DistillConfig's fields).
     "distill": dict,
+    # {above: [...], boost: [...], episodes, scored_s}: after training, the slope of the actor's
+    # large actions is chosen on draws of the training mix (train/action_boost.py, BoostSearch's
+    # fields), for the last model and the best checkpoint alike.
+    "action_boost": dict,
 }
 #: Arguments of the algorithm that ahc-train sets itself.
 RESERVED = ("env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_model")
@@ -218,6 +222,10 @@ def parse_ahc_section(section: Any, source: str) -> dict[str, Any]:
             from train.distill import check_distill
 
             value = check_distill(value, f"{source}: {AHC_TRAIN_SECTION}.{key}")
+        elif key == "action_boost":
+            from train.action_boost import check_action_boost
+
+            value = check_action_boost(value, f"{source}: {AHC_TRAIN_SECTION}.{key}")
         elif value not in AHC_TRAIN_KEYS[key]:
             raise ValueError(f"{source}: {AHC_TRAIN_SECTION}.{key} must be one of {list(AHC_TRAIN_KEYS[key])}, "
                              f"got {value!r}")
@@ -278,6 +286,10 @@ def parse_entry(algo: str, entry: dict[str, Any], source: str, ahc: dict[str, An
     if cfg.ahc["distill"] and (cfg.ahc["residual"] or cfg.normalize):
         raise ValueError(f"{source}: {AHC_TRAIN_SECTION}.distill fits the actor to a controller's actions on raw "
                          "observations: it cannot be combined with residual or normalize")
+    if cfg.ahc["action_boost"] and (algo != "ppo" or cfg.normalize or cfg.ahc["residual"]
+                                    or cfg.policy != "MlpPolicy"):
+        raise ValueError(f"{source}: {AHC_TRAIN_SECTION}.action_boost boosts a PPO MlpPolicy's own action on raw "
+                         "observations: it needs algo ppo and cannot be combined with residual or normalize")
     env_kwargs = entry.get("env_kwargs") or {}
     if not isinstance(env_kwargs, dict):
         raise ValueError(f"{source}: env_kwargs must be a mapping, got {env_kwargs!r}")

@@ -23,6 +23,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch as th
+from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
@@ -118,6 +120,62 @@ class SkipMlpExtractor(BaseFeaturesExtractor):
                                       error_msgs)
 
 
+def boosted(action: Any, above: float, boost: float) -> Any:
+    """``a + boost * (a - clip(a, -above, above))``: the action as it is up to ``|a| = above``, its
+    slope ``1 + boost`` beyond (odd, continuous, monotone); numpy arrays or torch tensors.
+
+    Why (README "Trained agents"): a student fitted to a constrained MPC's labels gives its
+    largest commands, the stop-to-stop reversals of the swash plate in saturating seas, at about
+    0.6 of the label's size, and the closed loop pays for it. A slope beyond ``above``, chosen by
+    the outcome on training draws (:mod:`train.action_boost`), gives them back their size.
+    """
+    if isinstance(action, th.Tensor):
+        return action + boost * (action - th.clamp(action, -above, above))
+    a = np.asarray(action, dtype=np.float64)
+    return a + boost * (a - np.clip(a, -above, above))
+
+
+class BoostedActorCriticPolicy(ActorCriticPolicy):
+    """SB3's ``ActorCriticPolicy`` whose Gaussian mean goes through :func:`boosted` (the same
+    arguments, plus ``boost_above`` and ``boost``, which the zip's ``policy_kwargs`` then hold).
+    With ``boost`` 0 it is ``ActorCriticPolicy`` itself; the value function is untouched."""
+
+    def __init__(self, *args: Any, boost_above: float = 0.1, boost: float = 0.0, **kwargs: Any) -> None:
+        if not (np.isfinite(boost_above) and boost_above > 0 and np.isfinite(boost) and boost >= 0):
+            raise ValueError(f"boost_above must be > 0 and boost >= 0 (finite), got {boost_above!r} and {boost!r}")
+        self.boost_above, self.boost = float(boost_above), float(boost)
+        super().__init__(*args, **kwargs)
+        if not isinstance(self.action_dist, DiagGaussianDistribution):
+            raise ValueError(f"BoostedActorCriticPolicy needs a Box action space without gSDE "
+                             f"(a Gaussian mean), got {type(self.action_dist).__name__}")
+
+    def _get_action_dist_from_latent(self, latent_pi: th.Tensor) -> Any:
+        mean = boosted(self.action_net(latent_pi), self.boost_above, self.boost)
+        return self.action_dist.proba_distribution(mean, self.log_std)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "boost_above": self.boost_above, "boost": self.boost}
+
+
+def with_action_boost(model: Any, above: float, boost: float) -> Any:
+    """``model`` (an SB3 on-policy model with an ``ActorCriticPolicy``) with its policy replaced,
+    in place, by a :class:`BoostedActorCriticPolicy` holding the same weights; returned."""
+    old = model.policy
+    if not isinstance(old, ActorCriticPolicy) or type(old) not in (ActorCriticPolicy, BoostedActorCriticPolicy):
+        raise ValueError(f"an action boost needs a model with SB3's ActorCriticPolicy, got {type(old).__name__}")
+    kwargs = {k: v for k, v in model.policy_kwargs.items() if k not in ("boost_above", "boost")}
+    # Built as SB3's _setup_model builds a policy (policy_kwargs hold share_features_extractor,
+    # which _get_constructor_parameters omits), then given the same weights.
+    new = BoostedActorCriticPolicy(model.observation_space, model.action_space, model.lr_schedule,
+                                   use_sde=model.use_sde, **kwargs, boost_above=above, boost=boost)
+    new.load_state_dict(old.state_dict())
+    new.action_net.bias.requires_grad_(old.action_net.bias.requires_grad)
+    model.policy = new.to(old.device)
+    model.policy_class = BoostedActorCriticPolicy
+    model.policy_kwargs = {**model.policy_kwargs, "boost_above": float(above), "boost": float(boost)}
+    return model
+
+
 def actor_head(model: Any) -> nn.Linear:
     """The linear layer that gives an SB3 model's action mean: PPO's ``action_net``, SAC's
     ``actor.mu`` (before the tanh squash)."""
@@ -180,5 +238,5 @@ def baked_normalization(model: Any, normalizer: Any | None) -> Iterator[bool]:
         set_policy_normalization(model.policy, None)
 
 
-__all__ = ["NORM_BUFFERS", "SkipMlpExtractor", "actor_head", "baked_normalization", "make_odd",
-           "normalizing_extractors", "set_policy_normalization"]
+__all__ = ["NORM_BUFFERS", "BoostedActorCriticPolicy", "SkipMlpExtractor", "actor_head", "baked_normalization",
+           "boosted", "make_odd", "normalizing_extractors", "set_policy_normalization", "with_action_boost"]

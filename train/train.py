@@ -208,8 +208,10 @@ def save_agent(model, env, path: str | os.PathLike[str], algo: str, train_env_kw
     path = Path(path).with_suffix(".zip")
     path.parent.mkdir(parents=True, exist_ok=True)
     stats = obs_stats(env)
+    partial = path.with_name(path.stem + ".partial.zip")  # a crash mid-write leaves the old zip whole
     with baked_normalization(model, ObsNormalizer.from_stats(stats)) as baked:
-        model.save(path)
+        model.save(partial)
+    os.replace(partial, path)
     # Baked just now, or held all along (the physical scaling lives in the policy from the start).
     in_policy = baked or any(not ex.is_identity() for ex in normalizing_extractors(model.policy))
     write_card(path, algo, path.stem, stats, train_env_kwargs, training, in_policy)
@@ -432,10 +434,27 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
                      "validation": callback.rows[-1] if callback.rows else None,
                      "best_validation_mean": callback.best})
     path = save_agent(model, env, out / f"{name}.zip", algo, cfg.env_kwargs, training)
+    if cfg.ahc["action_boost"]:
+        boost_after_training(cfg, [path, out / f"{name}_best.zip"], eval_seeds, eval_scored_s, verbose)
     env.close()
     if verbose:
         print(f"saved {path} ({model.num_timesteps} steps, {wall:.0f} s); best model {out / (name + '_best.zip')}")
     return path
+
+
+def boost_after_training(cfg: TrainConfig, paths: list[Path], eval_seeds: int, eval_scored_s: float,
+                         verbose: int) -> None:
+    """The config's ``action_boost`` (:mod:`train.action_boost`) on each saved agent of ``paths``
+    (the last model, the best checkpoint), each saved boosted in its place."""
+    from train.action_boost import boost_saved_agent
+
+    for path in (p for p in paths if p.exists()):
+        found = boost_saved_agent(path, cfg.ahc["action_boost"], eval_seeds=eval_seeds, eval_scored_s=eval_scored_s)
+        if verbose:
+            print(f"[action boost] {path.name}: above {found['above']:g}, boost {found['boost']:g}: "
+                  f"{found['base_pct']:.3f} -> {found['pct']:.3f} % on {found['episodes']} training draws "
+                  f"({found['wall_s']:.0f} s); validation mean {np.mean(list(found['validation'].values())):.2f} %",
+                  flush=True)
 
 
 def plot_curve(csv_path: str | os.PathLike[str], png_path: str | os.PathLike[str], title: str = "") -> Path:

@@ -54,3 +54,7 @@ ahc-train:
   # 1 / rms(teacher action) (train/distill.py::DistillConfig has every setting and its default)
   distill: {teacher: mpc-predict-6s, iterations: 16}
   critic_warmup: 50000    # env steps before the actor moves: its advantages come from a trained value net
+  # After training, the slope of the actor's large actions (|a| > above) is raised by the boost that
+  # scores best on 128 draws of this mix (train/action_boost.py), for the last model and the best
+  # checkpoint alike: the student's reversals of the swash plate are smaller than its teacher's.
+  action_boost: {above: [0.05, 0.1], boost: [0.5, 1.0, 1.5, 2.0], episodes: 128, scored_s: 200.0}
