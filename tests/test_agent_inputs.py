@@ -110,7 +110,8 @@ def test_randomised_sensing_refuses_bad_choices(bad, match):
 
 def test_ahc_train_section_is_checked():
     assert parse_ahc_section(None, "f") == {"obs_scaling": None, "warm_start": None, "odd_policy": None,
-                                            "critic_warmup": None, "residual": None, "distill": None}
+                                            "critic_warmup": None, "residual": None, "distill": None,
+                                            "action_boost": None}
     assert parse_ahc_section({"critic_warmup": 10}, "f")["critic_warmup"] == 10
     for bad, match in (({"warm_start": "lqg"}, "warm_start must be one of"), ({"x": 1}, "unknown key 'x'"),
                        ({"critic_warmup": -1}, "critic_warmup must be a whole number"),
@@ -238,6 +239,10 @@ PLAUSIBLE = {"rope_measured": 1.0, "swash_angle": 0.2, "pressure": 0.1, "rope_sp
 #: The payload's error on the odometer, which a setpoint step moves by its size and the teacher's
 #: rope filter corrects on (the encoder's error enters it as a small, filtered term).
 CORRECTED = "payload_error_odometer"
+#: The inputs that enter that error one for one (``net_heave + rope_odometer - setpoint``) and
+#: that the teacher reads through it, with their sign there: a metre of any of them is a metre of
+#: payload error to the teacher, which it answers at full command.
+PAYLOAD_ERROR_TERMS = {CORRECTED: 1.0, "rope_odometer": 1.0, "setpoint": -1.0}
 #: What a setpoint step of +1 m moves in the observation: the setpoint, and both payload errors
 #: the other way (the payload has not moved yet).
 SETPOINT_STEP = {"setpoint": 1.0, "payload_error": -1.0, CORRECTED: -1.0}
@@ -247,11 +252,13 @@ SETPOINT_STEP = {"setpoint": 1.0, "payload_error": -1.0, CORRECTED: -1.0}
 def test_shipped_agents_respond_boundedly_to_each_input(name):
     """Each input of the newest frame moved by a plausible amount moves the action by at most
     half its range and its normalised value by at most the clip: no input can be a full-scale
-    kick. The payload's error on the odometer is the exception: a metre of it (what a 1 m setpoint
-    step gives) is answered at full command by the agent's teacher (`mpc-predict`'s command
-    saturates; the ff-pd law's response is 0.71 at ``command_scale`` 5, 0.18 at 20), so there the
-    action must move the correcting way (against the error), and by at least a quarter of its
-    range: the agent answers the error rather than ignoring the input. A 1 m setpoint step (the setpoint and both payload errors moved
+    kick. The payload's error on the odometer and the two inputs that enter it one for one (the
+    odometer, the setpoint: :data:`PAYLOAD_ERROR_TERMS`) are the exception: a metre of any of them
+    is a metre of payload error to the agent's teacher, which answers it at full command (the MPC's
+    command saturates; the ff-pd law's response is 0.71 at ``command_scale`` 5, 0.18 at 20), so
+    there the action must move the correcting way (against the error) every time, and for the
+    error itself by at least a quarter of its range: the agent answers the error rather than
+    ignoring the input. A 1 m setpoint step (the setpoint and both payload errors moved
     together, as a step moves them) must move the action the correcting way by at least half of
     what the ``ff-pd`` law answers it with (its payload-error gain over ``command_scale``). (At
     most the range needs no check: ``predict`` clips.)"""
@@ -275,7 +282,7 @@ def test_shipped_agents_respond_boundedly_to_each_input(name):
                     changed, _ = agent.predict(moved, deterministic=True)
                     delta = float(changed[0]) - float(action[0])
                     worst[key] = max(worst.get(key, 0.0), abs(delta))
-                    if key == CORRECTED and delta * sign > 0:
+                    if key in PAYLOAD_ERROR_TERMS and delta * sign * PAYLOAD_ERROR_TERMS[key] > 0:
                         wrong_way.append((k, key, sign, delta))
             for sign in (1.0, -1.0):
                 stepped = obs.copy()
@@ -285,7 +292,7 @@ def test_shipped_agents_respond_boundedly_to_each_input(name):
                 weakest_step_answer = min(weakest_step_answer, sign * (float(changed[0]) - float(action[0])))
         obs, *_ = env.step(action)
     assert set(worst) == set(OBS_NAMES)
-    assert max(v for key, v in worst.items() if key != CORRECTED) <= 1.0, worst
+    assert max(v for key, v in worst.items() if key not in PAYLOAD_ERROR_TERMS) <= 1.0, worst
     assert worst[CORRECTED] >= 0.5 and not wrong_way, (worst, wrong_way)
     assert ff_pd_answer > 0.0 and weakest_step_answer >= 0.5 * ff_pd_answer, (weakest_step_answer, ff_pd_answer)
     scales = observation_scales(config)[newest:newest + N_MEASUREMENTS]

@@ -161,7 +161,7 @@ def with_action_boost(model: Any, above: float, boost: float) -> Any:
     """``model`` (an SB3 on-policy model with an ``ActorCriticPolicy``) with its policy replaced,
     in place, by a :class:`BoostedActorCriticPolicy` holding the same weights; returned."""
     old = model.policy
-    if not isinstance(old, ActorCriticPolicy) or type(old) not in (ActorCriticPolicy, BoostedActorCriticPolicy):
+    if type(old) not in (ActorCriticPolicy, BoostedActorCriticPolicy):  # a subclass may change what the boost wraps
         raise ValueError(f"an action boost needs a model with SB3's ActorCriticPolicy, got {type(old).__name__}")
     kwargs = {k: v for k, v in model.policy_kwargs.items() if k not in ("boost_above", "boost")}
     # Built as SB3's _setup_model builds a policy (policy_kwargs hold share_features_extractor,

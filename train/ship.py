@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 from pathlib import Path
 from typing import Any
@@ -64,8 +65,10 @@ def ship(src: str | Path, name: str, curve: str | Path | None = None, dest: Path
     out = dest / f"{name}.zip"
     in_place = out.resolve() == src.resolve()
     card, normalizer = in_policy_card(card, model)
+    partial = out.with_name(out.stem + ".partial.zip")  # the shipped zip is replaced in one step
     with baked_normalization(model, normalizer):
-        model.save(out)
+        model.save(partial)
+    os.replace(partial, out)
     card["name"] = name
     card["training"]["sha256"] = file_sha256(out)
     if not in_place:
