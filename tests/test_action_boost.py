@@ -33,6 +33,17 @@ def _obs(model, n=400, scale=2.0, seed=0):
     return (np.random.default_rng(seed).normal(size=(n, model.observation_space.shape[0])) * scale).astype(np.float32)
 
 
+def _as_trained(seed: int = 0):
+    """A PPO of ``ppo-distill.yml`` as ``ahc-train`` starts it: the ``ff-pd`` law in its linear head,
+    the MLP beside it at zero (a plain ``ActorCriticPolicy``, no boost), on a saturating mix."""
+    from ahc_env.envs.sb3 import make_sb3_vec_env
+    from train.train import new_model
+
+    cfg = load_hyperparams("ppo", HYPERPARAMS_DIR / "ppo-distill.yml")
+    cfg.env_kwargs = {**cfg.env_kwargs, **SMALL}
+    return new_model(cfg, make_sb3_vec_env(4, seed=seed, **cfg.env_kwargs), seed), cfg.env_kwargs
+
+
 def _mean_action(model, obs):
     with th.no_grad():
         dist = model.policy.get_distribution(model.policy.obs_to_tensor(obs)[0])
@@ -53,8 +64,9 @@ def test_boost_is_the_closed_form_odd_and_the_identity_below_its_threshold():
 
 
 def test_a_boosted_policy_acts_as_its_actor_boosted_and_loads_so_with_and_without_unpickling(tmp_path):
-    src = agents_dir() / "ppo.zip"
-    model = load_sb3_zip(PPO, src)
+    model, _ = _as_trained()
+    original, _ = _as_trained()
+    assert type(model.policy).__name__ == "ActorCriticPolicy"
     obs = _obs(model)
     before = model.predict(obs, deterministic=True)[0][:, 0]
     mean = _mean_action(model, obs)
@@ -71,7 +83,6 @@ def test_a_boosted_policy_acts_as_its_actor_boosted_and_loads_so_with_and_withou
     # the value function is not the actor's: untouched
     with th.no_grad():
         value = model.policy.predict_values(model.policy.obs_to_tensor(obs)[0])
-    original = load_sb3_zip(PPO, src)
     with th.no_grad():
         np.testing.assert_array_equal(value.numpy(), original.policy.predict_values(original.policy.obs_to_tensor(obs)[0]).numpy())
 
@@ -85,10 +96,9 @@ def test_a_boosted_policy_acts_as_its_actor_boosted_and_loads_so_with_and_withou
 
 
 def test_the_search_keeps_its_best_candidate_and_the_actor_as_trained_on_a_tie():
-    cfg = load_hyperparams("ppo", HYPERPARAMS_DIR / "ppo-distill.yml")
-    model = load_sb3_zip(PPO, agents_dir() / "ppo.zip")
+    model, env_kwargs = _as_trained()
     settings = {"above": [0.1, 0.999999], "boost": [3.0], "episodes": 3, "scored_s": 20.0}
-    found = search_boost(model, {**cfg.env_kwargs, "randomize": SMALL["randomize"]}, settings)
+    found = search_boost(model, env_kwargs, settings)
     assert [row[:2] for row in found["table"]] == [[0.1, 3.0], [0.999999, 3.0]]
     # past 0.999999 a boost only meets the clip at 1: the same outcome as the actor as trained
     assert found["table"][1][2] == found["base_pct"]
@@ -98,8 +108,7 @@ def test_the_search_keeps_its_best_candidate_and_the_actor_as_trained_on_a_tie()
     assert (found["above"], found["boost"]) == ((0.1, 3.0) if found["table"][0][2] > found["base_pct"] else (0.1, 0.0))
     assert (model.policy.boost_above, model.policy.boost) == (found["above"], found["boost"])
     assert found["entropy"] == BOOST_ENTROPY and found["episodes"] == 3
-    again = search_boost(load_sb3_zip(PPO, agents_dir() / "ppo.zip"),
-                         {**cfg.env_kwargs, "randomize": SMALL["randomize"]}, settings)
+    again = search_boost(_as_trained()[0], env_kwargs, settings)
     assert {k: v for k, v in again.items() if k != "wall_s"} == {k: v for k, v in found.items() if k != "wall_s"}
 
 

@@ -397,10 +397,10 @@ def test_a_truncated_zip_is_one_line(tmp_path, capsys):
 def test_an_algorithm_that_is_not_the_zips_is_one_line(tmp_path, capsys):
     z = _agent_copy(tmp_path)
     _fails(["run", "--policy", f"sac:{z}", "--scenario", "slight", "--duration", "10"], capsys,
-           r"holds a PPO/A2C/TRPO policy .* not SAC as the spec says")
+           r"holds a PPO(/A2C/TRPO)? policy .* not SAC as the spec says")
     z = _agent_copy(tmp_path, {"algo": "sac"})
     _fails(["run", "--policy", str(z), "--scenario", "slight", "--duration", "10"], capsys,
-           r"holds a PPO/A2C/TRPO policy .* not SAC as its card says")
+           r"holds a PPO(/A2C/TRPO)? policy .* not SAC as its card says")
     _fails(["run", "--policy", f"ppo:{z}", "--scenario", "slight", "--duration", "10"], capsys,
            r"the spec says PPO but the card .* says SAC")
     z = _agent_copy(tmp_path, {}, algo="sac")
