@@ -142,6 +142,13 @@ def test_the_boost_refuses_what_it_cannot_boost(tmp_path):
     shutil.copy(agents_dir() / "ppo.zip", lone)
     with pytest.raises(ValueError, match="needs the card"):
         boost_saved_agent(lone, {})
+    card = json.loads((agents_dir() / "ppo.json").read_text())
+    (tmp_path / "lone.json").write_text(json.dumps({**card, "obs_normalization": {"mean": [0.0], "var": [1.0]}}))
+    with pytest.raises(ValueError, match="normalises the observations outside the policy"):
+        boost_saved_agent(lone, {})
+    (tmp_path / "lone.json").write_text(json.dumps({**card, "residual": {"base": "ff-pd", "scale": 0.1}}))
+    with pytest.raises(ValueError, match="not a residual agent"):
+        boost_saved_agent(lone, {})
 
 
 def test_ahc_train_boosts_its_agents_as_the_command_on_a_saved_agent_does(tmp_path):

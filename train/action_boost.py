@@ -142,7 +142,7 @@ def boost_saved_agent(src: str | Path, settings: dict[str, Any], dest: str | Pat
     from ahc_env.agent_card import agents_dir
     from ahc_env.sb3_zip import load_sb3_zip
     from stable_baselines3 import PPO
-    from train.train import save_agent, validate
+    from train.train import save_agent, validate, validation_env_kwargs
 
     src = Path(src).with_suffix(".zip")
     dest = src if dest is None else Path(dest).with_suffix(".zip")
@@ -155,14 +155,17 @@ def boost_saved_agent(src: str | Path, settings: dict[str, Any], dest: str | Pat
     except (OSError, ValueError, KeyError, TypeError):
         raise ValueError(f"agent {src}: needs the card ahc-train writes beside it ({src.with_suffix('.json').name}, "
                          "with training.env_kwargs)") from None
+    if card.get("obs_normalization"):
+        raise ValueError(f"agent {src}: its card normalises the observations outside the policy; the action boost "
+                         "needs an agent whose policy normalises them itself (obs_scaling: physical)")
     if str(card.get("algo", "")).lower() != "ppo" or card.get("residual"):
         raise ValueError(f"agent {src}: the action boost is for a PPO agent's own action, not "
                          f"{'a residual agent' if card.get('residual') else str(card.get('algo')).upper()}")
     model = load_sb3_zip(PPO, src)
     found = search_boost(model, env_kwargs, settings)
     interface = card["env_kwargs"]
-    extra = {k: v for k, v in env_kwargs.items() if k not in ("randomize", "sea_state", "episode_s", "setpoint_step")}
-    found["validation"] = validate(model, None, interface, eval_seeds, eval_scored_s, extra_env_kwargs=extra)
+    found["validation"] = validate(model, None, interface, eval_seeds, eval_scored_s,
+                                   extra_env_kwargs=validation_env_kwargs(env_kwargs))
     training = {k: v for k, v in card["training"].items() if k not in ("env_kwargs", "sha256", "obs_stats")}
     save_agent(model, None, dest, "ppo", env_kwargs, {**training, "action_boost": found})
     return found

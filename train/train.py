@@ -169,6 +169,12 @@ def validate(model: Any, stats: dict[str, Any] | None, interface: dict[str, Any]
     return out
 
 
+def validation_env_kwargs(train_env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The training env's arguments that validation keeps (its winch, sensors, interface): all but
+    what draws the episode, which each validation sea sets itself."""
+    return {k: v for k, v in train_env_kwargs.items() if k not in ("randomize", "sea_state", "episode_s", "setpoint_step")}
+
+
 def write_card(zip_path: Path, algo: str, name: str, stats: dict[str, Any] | None, train_env_kwargs: dict[str, Any],
                training: dict[str, Any], in_policy: bool = False) -> dict[str, Any]:
     """Write the card of ``zip_path`` (:mod:`ahc_env.agent_card`'s format) and return it.
@@ -277,9 +283,7 @@ class ValidationCallback(BaseCallback):
     def evaluate(self) -> None:
         stats = obs_stats(self.training_env)
         scores = validate(self.model, stats, self.interface, self.eval_seeds, self.eval_scored_s,
-                          extra_env_kwargs={k: v for k, v in self.cfg.env_kwargs.items()
-                                            if k not in ("randomize", "sea_state", "episode_s", "setpoint_step")},
-                          residual=self.cfg.ahc["residual"])
+                          extra_env_kwargs=validation_env_kwargs(self.cfg.env_kwargs), residual=self.cfg.ahc["residual"])
         mean = float(np.mean(list(scores.values())))
         wall = time.perf_counter() - self.t_start + self.training_info.get("wall_s_before", 0.0)
         row = {"timesteps": self.num_timesteps, "wall_s": round(wall, 1), **scores, "mean": mean}

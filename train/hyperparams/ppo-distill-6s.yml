@@ -1,10 +1,9 @@
-# ppo-distill.yml with the teacher mpc-predict-6s (mpc-predict planning 6 s ahead, the strongest
-# causal controller since 0.8) and the forecast over its 6 s horizon (24 x 0.25 s). Not shipped.
-# Three seeds: best validation means 90.50 / 90.58 / 90.47 (the shipped config: 90.52 / 90.41 /
-# 90.47), composites over evaluation seeds 0-9 94.90 / 94.94 / 94.88 (shipped: 94.89 / 94.83 /
-# 94.86), but lower on the held-out conditions, where the AR predictor's unstable refits in long
-# swells cost it more (README "A stronger teacher", "A defect found here").
-# ahc-train --algo ppo --config train/hyperparams/ppo-distill-6s.yml --seeds 0,1,2 --out runs/ppo-6s --plot
+# The shipped agent since 0.10: ppo-distill.yml with the teacher mpc-predict-6s (mpc-predict
+# planning 6 s ahead, the strongest causal controller since 0.8) and the forecast over its 6 s
+# horizon (24 x 0.25 s), then the action boost (train/action_boost.py). Three seeds on 0.9's
+# stable predictor: best validation means 90.52 / 90.60 / 90.52, boosted 90.54 / 90.60 / 90.56;
+# composites over evaluation seeds 0-9 94.90 / 94.94 / 94.92 (README "Trained agents").
+# ahc-train --algo ppo --config train/hyperparams/ppo-distill-6s.yml --seeds 0,1,2 --out runs/ppo --plot
 AHC-v0:
   n_envs: 16
   n_timesteps: !!float 5e5

@@ -1,4 +1,4 @@
-# The shipped agent since 0.6: ppo.yml's mix, first distilled from mpc-predict by DAgger
+# The shipped agent from 0.6 to 0.9: ppo.yml's mix, first distilled from mpc-predict by DAgger
 # (train/distill.py), then PPO; the best checkpoint by validation is kept (README "Trained agents").
 # ahc-train --algo ppo --config train/hyperparams/ppo-distill.yml --seeds 0,1,2 --out runs/ppo
 # What differs from ppo.yml, and why:
