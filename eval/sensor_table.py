@@ -8,6 +8,12 @@ short-crested sea, against the specification it cites (:mod:`ahc_env.sensors.acc
 that follows the measured heave exactly (:func:`ahc_env.sensors.accuracy.follower_bound_pct`),
 as the unit shows it, through the compensation of its heave filter, and with the compensation's
 in-band gain as well, at the causal controllers' 20 Hz, mean over evaluation seeds 0-9 (``--seeds``).
+
+``--estimator``: the same bound with the compensated measurement replaced by a causal linear
+estimate from its last 5 s or 10 s of samples (``--taps``), least squares on draws of every sea
+under the realistic MRU from a seed space of its own (:data:`ESTIMATOR_ENTROPY`; no evaluation
+seed), :func:`ahc_env.sensors.accuracy.fit_heave_estimator`: how far the samples' history lets
+a causal policy with memory go past the follower's bound.
 """
 
 from __future__ import annotations
@@ -18,8 +24,9 @@ import numpy as np
 
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.episode import draw_episode
-from ahc_env.metrics import SCORE_WINDOW_S
-from ahc_env.sensors.accuracy import follower_bound_pct, heave_error, heave_spec_m
+from ahc_env.metrics import SCORE_WINDOW_S, WARMUP_S
+from ahc_env.sensors.accuracy import (estimator_bound_pct, fit_heave_estimator, follower_bound_pct, heave_error,
+                                      heave_spec_m)
 from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S, DEFAULT_GAIN_WINDOW_S
 from eval.scenarios import SCENARIOS, eval_seed
 
@@ -66,14 +73,63 @@ def print_bounds(seeds: int) -> None:
         print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
 
 
+#: Entropy of the estimator's fitting draws (draw ``i``: ``SeedSequence(ESTIMATOR_ENTROPY, spawn_key=(i,))``).
+ESTIMATOR_ENTROPY = 0xF17E5
+#: The seas the estimator is fitted on: the shipped agent's training ranges (``ppo-distill-6s.yml``),
+#: all under the realistic MRU, compensated as the causal controllers compensate it.
+ESTIMATOR_FIT_ENV: dict = {
+    "mru": "realistic", "mru_band_rad_s": DEFAULT_BAND_RAD_S, "mru_gain_window_s": DEFAULT_GAIN_WINDOW_S,
+    "randomize": {"hs_m": [1.0, 6.5], "tp_s": [5.5, 17.0], "heading_deg": [0.0, 360.0],
+                  "spreading_s": [None, None, None, 10.0]},
+}
+
+
+def fit_estimator(taps: int, draws: int = 24, scored_s: float = 400.0) -> np.ndarray:
+    """:func:`fit_heave_estimator` on ``draws`` episodes of :data:`ESTIMATOR_FIT_ENV` at 20 Hz,
+    ``scored_s`` seconds each after the warm-up."""
+    config = AHCConfig.from_kwargs(**ESTIMATOR_FIT_ENV, episode_s=WARMUP_S + scored_s, control_dt=0.05)
+    episodes = [draw_episode(config, np.random.SeedSequence(ESTIMATOR_ENTROPY, spawn_key=(i,))) for i in range(draws)]
+    return fit_heave_estimator(episodes, config.control_dt, taps, (WARMUP_S, WARMUP_S + scored_s))
+
+
+def print_estimator_bounds(seeds: int, taps: tuple[int, ...]) -> None:
+    weights = {k: fit_estimator(k) for k in taps}
+    compensation = {"mru_band_rad_s": DEFAULT_BAND_RAD_S, "mru_gain_window_s": DEFAULT_GAIN_WINDOW_S}
+    print("| scenario | follower of the compensated measurement | "
+          + " | ".join(f"follower of the estimate from {k * 0.05:g} s" for k in taps) + " |")
+    print("|---" * (2 + len(taps)) + "|")
+    for name, sc in SCENARIOS.items():
+        config = sc.config(**compensation)
+        if config.mru.is_ideal:
+            continue
+        episodes = [sc.episode(s, config=config) for s in range(seeds)]
+        cells = [np.array([follower_bound_pct(ep, config.control_dt, sc.window()) for ep in episodes])]
+        cells += [np.array([estimator_bound_pct(ep, weights[k], config.control_dt, sc.window()) for ep in episodes])
+                  for k in taps]
+        print(f"| {name} | " + " | ".join(f"{b.mean():.2f} ({b.min():.2f}-{b.max():.2f})" for b in cells) + " |",
+              flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, default=None, help="evaluation seeds 0..N-1 (5; with --bound 10)")
     parser.add_argument("--mru", default="realistic")
     parser.add_argument("--bound", action="store_true", help="the perfect follower's score per MRU scenario")
+    parser.add_argument("--estimator", action="store_true",
+                        help="the follower of a causal linear estimate from the samples' history, per MRU scenario")
+    parser.add_argument("--taps", default="100,200", help="with --estimator: samples of history (20 Hz), comma-separated")
     args = parser.parse_args()
     if args.seeds is not None and args.seeds < 1:
         parser.error(f"--seeds must be at least 1 (evaluation seeds 0..N-1), got {args.seeds}")
+    if args.estimator:
+        try:
+            taps = tuple(int(v) for v in args.taps.split(","))
+        except ValueError:
+            parser.error(f"--taps must be comma-separated whole numbers >= 1, got {args.taps!r}")
+        if not taps or min(taps) < 1:
+            parser.error(f"--taps must be comma-separated whole numbers >= 1, got {args.taps!r}")
+        print_estimator_bounds(args.seeds or 10, taps)
+        return
     if args.bound:
         print_bounds(args.seeds or 10)
         return

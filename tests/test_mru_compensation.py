@@ -224,3 +224,59 @@ def test_follower_bound_is_the_sensor_error_and_bounds_the_causal_controllers(mr
     assert follower_bound_pct(ideal.episode(0, 200.0), 0.05, window) == pytest.approx(100.0, abs=1e-9)
     mpc = run_controller(resolve_policy("mpc-predict"), mru_run).metrics["heave_compensation_pct"]
     assert gain - 1.0 < mpc < gain + 0.1
+
+
+def _fit_draws(mru: str, n: int, first: int = 0, scored_s: float = 200.0):
+    """``n`` draws of every sea under ``mru`` (compensated as the causal controllers compensate it)."""
+    from eval.sensor_table import ESTIMATOR_FIT_ENV
+
+    config = AHCConfig.from_kwargs(**{**ESTIMATOR_FIT_ENV, "mru": mru}, episode_s=60.0 + scored_s, control_dt=0.05)
+    return [draw_episode(config, np.random.SeedSequence(7, spawn_key=(first + i,))) for i in range(n)], config
+
+
+def test_the_estimate_reads_only_the_past_and_is_the_identity_under_the_ideal_sensor():
+    """``estimated_heave`` at instant j reads samples j, j-1, ... only (a change at j+1 leaves it
+    as it was), and fitted where the samples are the truth, the estimate is the truth to rounding."""
+    from ahc_env.sensors.accuracy import estimated_heave, fit_heave_estimator, lagged_samples
+
+    x = np.random.default_rng(0).normal(size=300)
+    w = np.random.default_rng(1).normal(size=40)
+    y = estimated_heave(x, w)
+    changed = x.copy()
+    changed[151:] += 5.0
+    np.testing.assert_array_equal(estimated_heave(changed, w)[:151], y[:151])
+    assert y[100] == pytest.approx(float(x[100 - np.arange(40)] @ w), abs=1e-12)  # the closed form
+    assert np.all(lagged_samples(x, 3)[0] == x[0])  # before the start: the first sample
+    episodes, config = _fit_draws("ideal", 2)
+    weights = fit_heave_estimator(episodes, config.control_dt, 20, (60.0, 260.0))
+    for ep in episodes:
+        truth = true_heave(ep, config.control_dt)[1200:]
+        assert np.max(np.abs(estimated_heave(ep.mru[:, 0], weights)[1200:] - truth)) < 1e-6 * np.max(np.abs(truth))
+
+
+def test_an_estimate_fitted_on_other_draws_beats_the_follower_under_the_realistic_mru():
+    """The follower's bound takes the compensated measurement for the truth; a 10 s causal linear
+    estimate fitted by least squares on other draws does better on draws it never saw (README,
+    "The causal controllers sit at the sensor's bound"): the bound is not a limit for a policy
+    with memory."""
+    from ahc_env.sensors.accuracy import estimator_bound_pct, fit_heave_estimator, follower_bound_pct
+
+    fit, config = _fit_draws("realistic", 8)
+    weights = fit_heave_estimator(fit, config.control_dt, 200, (60.0, 260.0))
+    unseen, _ = _fit_draws("realistic", 4, first=100)
+    follower = np.array([follower_bound_pct(ep, config.control_dt, (60.0, 260.0)) for ep in unseen])
+    estimate = np.array([estimator_bound_pct(ep, weights, config.control_dt, (60.0, 260.0)) for ep in unseen])
+    assert estimate.mean() > follower.mean() + 0.1, (follower, estimate)
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda f: f["lagged"](np.zeros(5), 0), "taps must be a whole number >= 1"),
+    (lambda f: f["lagged"](np.zeros((5, 2)), 3), "samples must be a non-empty 1-d array"),
+    (lambda f: f["fit"]([], 0.05, 10), "episodes must hold at least one episode"),
+    (lambda f: f["estimate"](np.zeros(5), np.array([1.0, np.nan])), "weights must be a non-empty 1-d array of finite"),
+])
+def test_bad_estimator_input_is_named(call, message):
+    from ahc_env.sensors.accuracy import estimated_heave, fit_heave_estimator, lagged_samples
+
+    with pytest.raises(ValueError, match=message):
+        call({"lagged": lagged_samples, "fit": fit_heave_estimator, "estimate": estimated_heave})
