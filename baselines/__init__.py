@@ -1,5 +1,5 @@
 """Classical baselines of the study (PD, LQI, MPC, SMC), the causal controllers that see what the
-agents see (ff-pd, lqg, mpc-predict, mpc-predict-6s) and the physical-limit oracle.
+agents see (ff-pd, ff-pd-history, lqg, mpc-predict, mpc-predict-6s) and the physical-limit oracle.
 
 ``baselines.make("pd")`` builds one by name (case-insensitive); :data:`NAMES` lists them.
 ``baselines.make("lqi", nominal=WinchParams(...))`` designs it on another nominal model.
@@ -51,6 +51,11 @@ def _ff_pd(nominal: WinchParams) -> Controller:
     return FFPDController(nominal=nominal)
 
 
+def _ff_pd_history(nominal: WinchParams) -> Controller:
+    from baselines.ff_pd import HISTORY_CONFIG, FFPDController
+    return FFPDController(HISTORY_CONFIG, nominal=nominal, name="ff-pd-history")
+
+
 def _lqg(nominal: WinchParams) -> Controller:
     from baselines.lqg import LQGController
     return LQGController(nominal=nominal)
@@ -82,6 +87,7 @@ _REGISTRY: dict[str, Builder] = {
     "oracle": _oracle,
     # causal: the MRU's samples up to now, a predictor identified from them (ahc_env.sensors.predictor)
     "ff-pd": _ff_pd,
+    "ff-pd-history": _ff_pd_history,
     "lqg": _lqg,
     "mpc-predict": _mpc_predict("mpc-predict"),
     "mpc-predict-6s": _mpc_predict("mpc-predict-6s"),

@@ -27,6 +27,7 @@ import numpy as np
 
 from ahc_env.numba_intrinsics import monotonic_ns
 from ahc_env.plant import step_inplace_nb
+from ahc_env.envs.episode import estimate_from_history
 from ahc_env.sensors.compensation import compensate_heave
 from baselines.base import LoopHistory, LoopInputs, simulated_plant
 from baselines.qp import qp_workspace_nb, solve_qp_nb
@@ -225,7 +226,9 @@ class CausalLaw:
     the rope-length filter gain (0: the encoder alone); ``lq``: ``(K, Kf)``; ``mpc``: the condensed
     QP's ``(Fx, Fr, r_w, J, G, Gt, h0, hx)`` (see :mod:`baselines.mpc`). ``mru_band_rad_s``: band
     edge of the compensation of the fitted MRU's heave filter (0: none), ``mru_gain_window_s`` its
-    in-band gain's window (0: none), applied by :func:`run_causal` to the samples the law reads.
+    in-band gain's window (0: none), ``mru_history_s`` the history the heave and rate are then
+    estimated from (0: none; :mod:`ahc_env.sensors.estimator`), applied by :func:`run_causal` to the
+    samples the law reads.
     """
 
     law: int
@@ -242,6 +245,7 @@ class CausalLaw:
     mpc: tuple | None = None
     mru_band_rad_s: float = 0.0
     mru_gain_window_s: float = 0.0
+    mru_history_s: float = 0.0
 
     def qp_size(self) -> tuple[int, int]:
         """``(moves, constraints)`` of the MPC's QP (the placeholders' sizes for the other laws)."""
@@ -258,10 +262,12 @@ class CausalLaw:
 
 
 def compensated_measurement(inputs: LoopInputs, steps_per: int, band_rad_s: float,
-                            gain_window_s: float = 0.0) -> np.ndarray:
+                            gain_window_s: float = 0.0, history_s: float = 0.0) -> np.ndarray:
     """``inputs.measured_reference`` as a law sampling it every ``steps_per`` plant steps sees it
     with the fitted MRU's heave filter compensated (:func:`ahc_env.sensors.compensation.compensate_heave`
-    on those samples, each held over its control period); as it is for the ideal sensor or
+    on those samples, each held over its control period), and with ``history_s`` > 0 its heave
+    and rate estimated from their last ``history_s`` s (as the env shows them:
+    :func:`ahc_env.envs.episode.estimate_from_history`); as it is for the ideal sensor or
     ``band_rad_s`` 0."""
     ref = inputs.measured_reference
     sensor = inputs.sensor
@@ -271,6 +277,8 @@ def compensated_measurement(inputs: LoopInputs, steps_per: int, band_rad_s: floa
     setpoint = inputs.setpoint[idx]
     heave = np.stack([setpoint - ref[0, idx], -ref[1, idx], -ref[2, idx]], axis=1)
     seen = compensate_heave(heave, sensor, steps_per * inputs.dt_s, band_rad_s, gain_window_s)
+    if history_s > 0:
+        seen = estimate_from_history(seen, sensor, steps_per * inputs.dt_s, band_rad_s, gain_window_s, history_s)
     held = np.stack([setpoint - seen[:, 0], -seen[:, 1], -seen[:, 2]])
     return np.ascontiguousarray(np.repeat(held, steps_per, axis=1)[:, :ref.shape[1]])
 
@@ -287,7 +295,8 @@ def run_causal(law: CausalLaw, inputs: LoopInputs) -> LoopHistory:
     solve_ns = np.zeros((n + steps_per - 1) // steps_per + 1, dtype=np.int64)
     plant_coef = simulated_plant(inputs).coef
     n_fit, refit_every, u_limit, ff, kf_gain, K, Kf, *mpc_args = law.constants()
-    measured = compensated_measurement(inputs, steps_per, law.mru_band_rad_s, law.mru_gain_window_s)
+    measured = compensated_measurement(inputs, steps_per, law.mru_band_rad_s, law.mru_gain_window_s,
+                                       law.mru_history_s)
     fits = causal_loop(law.law, steps_per, np.ascontiguousarray(measured), inputs.setpoint,
                        inputs.noise, inputs.disturbance, plant_coef, u_limit, ff, n_fit, refit_every,
                        np.zeros(law.order), np.zeros(law.window), int(law.horizon), float(inputs.dt_s), kf_gain,

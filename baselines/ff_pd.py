@@ -27,6 +27,7 @@ import numpy as np
 from ahc_env.plant import WinchParams
 from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
 from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S, DEFAULT_GAIN_WINDOW_S, require_band_edge, require_gain_window
+from ahc_env.sensors.estimator import require_history
 from baselines.causal_loop import LAW_FF_PD, CausalLaw, run_causal
 
 
@@ -34,8 +35,10 @@ from baselines.causal_loop import LAW_FF_PD, CausalLaw, run_causal
 class FFPDConfig:
     """Design choices of ``ff-pd``: control period (s), closed-loop ``wn`` (rad/s) and damping,
     command limit, and the band edge (rad/s) of the compensation of the fitted MRU's heave filter
-    (:mod:`ahc_env.sensors.compensation`; 0 feeds the MRU's output as it is) and the window (s) of
-    its in-band gain correction (0: none; without the compensation there is no gain to correct)."""
+    (:mod:`ahc_env.sensors.compensation`; 0 feeds the MRU's output as it is), the window (s) of
+    its in-band gain correction (0: none; without the compensation there is no gain to correct)
+    and the history (s) the heave and rate are then estimated from (0: none, ``ff-pd``; 10:
+    ``ff-pd-history``; :mod:`ahc_env.sensors.estimator`)."""
 
     control_dt: float = 0.05
     wn_rad_s: float = 2.0
@@ -43,6 +46,7 @@ class FFPDConfig:
     command_limit: float = COMMAND_LIMIT
     mru_band_rad_s: float = DEFAULT_BAND_RAD_S
     mru_gain_window_s: float = DEFAULT_GAIN_WINDOW_S
+    mru_history_s: float = 0.0
 
     def __post_init__(self):
         for name in ("control_dt", "wn_rad_s", "zeta", "command_limit"):
@@ -51,6 +55,14 @@ class FFPDConfig:
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
         require_band_edge("mru_band_rad_s", self.mru_band_rad_s)
         require_gain_window("mru_gain_window_s", self.mru_gain_window_s)
+        if require_history("mru_history_s", self.mru_history_s) > 0 and not self.mru_band_rad_s > 0:
+            raise ValueError("mru_history_s > 0 estimates from the compensated samples: it needs mru_band_rad_s > 0, "
+                             f"got {self.mru_band_rad_s!r}")
+
+
+#: ``ff-pd-history``: the same law on the heave and rate estimated from their last 10 s of
+#: compensated samples (a length chosen on draws outside the evaluation seeds: README "Baselines").
+HISTORY_CONFIG = FFPDConfig(mru_history_s=10.0)
 
 
 def ff_pd_gains(config: FFPDConfig = FFPDConfig(), nominal: WinchParams = WinchParams()) -> np.ndarray:
@@ -68,7 +80,9 @@ class FFPDController(Controller):
     name = "ff-pd"
     knowledge = "causal"
 
-    def __init__(self, config: FFPDConfig = FFPDConfig(), nominal: WinchParams | None = None) -> None:
+    def __init__(self, config: FFPDConfig = FFPDConfig(), nominal: WinchParams | None = None,
+                 name: str = "ff-pd") -> None:
+        self.name = name
         self.config = config
         self.nominal = nominal if nominal is not None else WinchParams()
         self.control_dt = config.control_dt
@@ -78,7 +92,8 @@ class FFPDController(Controller):
         """The law as :func:`baselines.causal_loop.causal_update` runs it."""
         return CausalLaw(LAW_FF_PD, self.gains, self.config.control_dt, self.config.command_limit,
                          mru_band_rad_s=self.config.mru_band_rad_s,
-                         mru_gain_window_s=self.config.mru_gain_window_s)
+                         mru_gain_window_s=self.config.mru_gain_window_s,
+                         mru_history_s=self.config.mru_history_s)
 
     def run(self, inputs: LoopInputs) -> LoopHistory:
         return run_causal(self.causal_law(), inputs)

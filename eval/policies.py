@@ -50,7 +50,7 @@ from baselines.observation_stepper import ResidualPolicy, check_residual
 #: Env arguments that belong to a policy's interface (what it observes and how it acts); the
 #: scenario sets everything else (sea, winch, noise, disturbance, setpoint).
 INTERFACE_KWARGS = ("control_dt", "preview_steps", "preview_dt", "preview", "command_scale", "command_penalty",
-                    "obs_history", "mru_band_rad_s", "mru_gain_window_s")
+                    "obs_history", "mru_band_rad_s", "mru_gain_window_s", "mru_history_s")
 #: Width of every batched ``predict`` call: observations are padded to it, so an agent's action
 #: on one scenario never depends on which other scenarios share its batch.
 PREDICT_BATCH = 16

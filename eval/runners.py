@@ -168,7 +168,7 @@ def _episode_for(prepared: Prepared, config: AHCConfig) -> Episode:
     base = prepared.scenario.config(prepared.scored_s)
     same = all(getattr(config, f) == getattr(base, f) for f in ("control_dt", "sim_dt", "episode_s", "preview_steps",
                                                                  "preview_dt", "preview", "record_s", "mru_band_rad_s",
-                                                                 "mru_gain_window_s"))
+                                                                 "mru_gain_window_s", "mru_history_s"))
     if same:  # the interface arguments that differ (command scale, penalty) do not enter the draw
         return prepared.episode
     return draw_episode(config, eval_seed(prepared.seed))

@@ -9,11 +9,10 @@ that follows the measured heave exactly (:func:`ahc_env.sensors.accuracy.followe
 as the unit shows it, through the compensation of its heave filter, and with the compensation's
 in-band gain as well, at the causal controllers' 20 Hz, mean over evaluation seeds 0-9 (``--seeds``).
 
-``--estimator``: the same bound with the compensated measurement replaced by a causal linear
-estimate from its last 5 s or 10 s of samples (``--taps``), least squares on draws of every sea
-under the realistic MRU from a seed space of its own (:data:`ESTIMATOR_ENTROPY`; no evaluation
-seed), :func:`ahc_env.sensors.accuracy.fit_heave_estimator`: how far the samples' history lets
-a causal policy with memory go past the follower's bound.
+``--history``: the same bound with the compensated heave replaced by its causal linear estimate
+from the last 5 s or 10 s of samples (``--history-s``; the env's ``mru_history_s``, fitted on
+draws of every sea from a seed space of its own, :mod:`ahc_env.envs.history`): how far the
+samples' history lets a causal policy go past the follower's bound.
 """
 
 from __future__ import annotations
@@ -24,9 +23,8 @@ import numpy as np
 
 from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.episode import draw_episode
-from ahc_env.metrics import SCORE_WINDOW_S, WARMUP_S
-from ahc_env.sensors.accuracy import (estimator_bound_pct, fit_heave_estimator, follower_bound_pct, heave_error,
-                                      heave_spec_m)
+from ahc_env.metrics import SCORE_WINDOW_S
+from ahc_env.sensors.accuracy import follower_bound_pct, heave_error, heave_spec_m
 from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S, DEFAULT_GAIN_WINDOW_S
 from eval.scenarios import SCENARIOS, eval_seed
 
@@ -49,8 +47,8 @@ def evaluation_config(mru: object = "realistic", **env_kwargs: object) -> AHCCon
 
 def follower_bounds(scenario: str, seeds: int, **compensation: float) -> np.ndarray:
     """:func:`follower_bound_pct` of ``scenario`` on evaluation seeds ``0..seeds-1``, the MRU's
-    output compensated as ``compensation`` says (``mru_band_rad_s``, ``mru_gain_window_s``; none:
-    as the unit shows it), %."""
+    output compensated as ``compensation`` says (``mru_band_rad_s``, ``mru_gain_window_s``, and
+    ``mru_history_s`` for the estimate from the samples' history; none: as the unit shows it), %."""
     sc = SCENARIOS[scenario]
     config = sc.config(**compensation)
     return np.array([follower_bound_pct(sc.episode(s, config=config), config.control_dt, sc.window())
@@ -73,39 +71,16 @@ def print_bounds(seeds: int) -> None:
         print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
 
 
-#: Entropy of the estimator's fitting draws (draw ``i``: ``SeedSequence(ESTIMATOR_ENTROPY, spawn_key=(i,))``).
-ESTIMATOR_ENTROPY = 0xF17E5
-#: The seas the estimator is fitted on: the shipped agent's training ranges (``ppo-distill-6s.yml``),
-#: all under the realistic MRU, compensated as the causal controllers compensate it.
-ESTIMATOR_FIT_ENV: dict = {
-    "mru": "realistic", "mru_band_rad_s": DEFAULT_BAND_RAD_S, "mru_gain_window_s": DEFAULT_GAIN_WINDOW_S,
-    "randomize": {"hs_m": [1.0, 6.5], "tp_s": [5.5, 17.0], "heading_deg": [0.0, 360.0],
-                  "spreading_s": [None, None, None, 10.0]},
-}
-
-
-def fit_estimator(taps: int, draws: int = 24, scored_s: float = 400.0) -> np.ndarray:
-    """:func:`fit_heave_estimator` on ``draws`` episodes of :data:`ESTIMATOR_FIT_ENV` at 20 Hz,
-    ``scored_s`` seconds each after the warm-up."""
-    config = AHCConfig.from_kwargs(**ESTIMATOR_FIT_ENV, episode_s=WARMUP_S + scored_s, control_dt=0.05)
-    episodes = [draw_episode(config, np.random.SeedSequence(ESTIMATOR_ENTROPY, spawn_key=(i,))) for i in range(draws)]
-    return fit_heave_estimator(episodes, config.control_dt, taps, (WARMUP_S, WARMUP_S + scored_s))
-
-
-def print_estimator_bounds(seeds: int, taps: tuple[int, ...]) -> None:
-    weights = {k: fit_estimator(k) for k in taps}
+def print_history_bounds(seeds: int, histories_s: tuple[float, ...]) -> None:
     compensation = {"mru_band_rad_s": DEFAULT_BAND_RAD_S, "mru_gain_window_s": DEFAULT_GAIN_WINDOW_S}
     print("| scenario | follower of the compensated measurement | "
-          + " | ".join(f"follower of the estimate from {k * 0.05:g} s" for k in taps) + " |")
-    print("|---" * (2 + len(taps)) + "|")
+          + " | ".join(f"follower of the estimate from {h:g} s" for h in histories_s) + " |")
+    print("|---" * (2 + len(histories_s)) + "|")
     for name, sc in SCENARIOS.items():
-        config = sc.config(**compensation)
-        if config.mru.is_ideal:
+        if sc.config(scored_s=1.0).mru.is_ideal:
             continue
-        episodes = [sc.episode(s, config=config) for s in range(seeds)]
-        cells = [np.array([follower_bound_pct(ep, config.control_dt, sc.window()) for ep in episodes])]
-        cells += [np.array([estimator_bound_pct(ep, weights[k], config.control_dt, sc.window()) for ep in episodes])
-                  for k in taps]
+        cells = [follower_bounds(name, seeds, **compensation)]
+        cells += [follower_bounds(name, seeds, **compensation, mru_history_s=h) for h in histories_s]
         print(f"| {name} | " + " | ".join(f"{b.mean():.2f} ({b.min():.2f}-{b.max():.2f})" for b in cells) + " |",
               flush=True)
 
@@ -115,20 +90,20 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=None, help="evaluation seeds 0..N-1 (5; with --bound 10)")
     parser.add_argument("--mru", default="realistic")
     parser.add_argument("--bound", action="store_true", help="the perfect follower's score per MRU scenario")
-    parser.add_argument("--estimator", action="store_true",
-                        help="the follower of a causal linear estimate from the samples' history, per MRU scenario")
-    parser.add_argument("--taps", default="100,200", help="with --estimator: samples of history (20 Hz), comma-separated")
+    parser.add_argument("--history", action="store_true",
+                        help="the follower of the heave estimated from the samples' history, per MRU scenario")
+    parser.add_argument("--history-s", default="5,10", help="with --history: history lengths, s, comma-separated")
     args = parser.parse_args()
     if args.seeds is not None and args.seeds < 1:
         parser.error(f"--seeds must be at least 1 (evaluation seeds 0..N-1), got {args.seeds}")
-    if args.estimator:
+    if args.history:
         try:
-            taps = tuple(int(v) for v in args.taps.split(","))
+            histories = tuple(float(v) for v in args.history_s.split(","))
         except ValueError:
-            parser.error(f"--taps must be comma-separated whole numbers >= 1, got {args.taps!r}")
-        if not taps or min(taps) < 1:
-            parser.error(f"--taps must be comma-separated whole numbers >= 1, got {args.taps!r}")
-        print_estimator_bounds(args.seeds or 10, taps)
+            histories = ()
+        if not histories or not all(h > 0 for h in histories):
+            parser.error(f"--history-s must be comma-separated lengths > 0 s, got {args.history_s!r}")
+        print_history_bounds(args.seeds or 10, histories)
         return
     if args.bound:
         print_bounds(args.seeds or 10)

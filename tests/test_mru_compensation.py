@@ -187,12 +187,14 @@ def test_compensating_controllers_score_higher_under_the_realistic_mru(mru_run):
     assert on > off.metrics["heave_compensation_pct"] + 2.0
 
 
-def test_stepped_from_the_compensated_observation_scores_as_the_compiled_loop(mru_run):
-    """The env's compensation and the compiled loop's are the same filter on the same samples:
-    ff-pd stepped from ``mru_band_rad_s`` observations scores as ``ff-pd`` itself."""
-    compiled = run_controller(resolve_policy("ff-pd"), mru_run).metrics["heave_compensation_pct"]
-    policy = as_policy(StepperPolicy(baselines.make("ff-pd"), {"mru_band_rad_s": DEFAULT_BAND_RAD_S,
-                                                                "mru_gain_window_s": DEFAULT_GAIN_WINDOW_S}))
+@pytest.mark.parametrize("name, extra", [("ff-pd", {}), ("ff-pd-history", {"mru_history_s": 10.0})])
+def test_stepped_from_the_compensated_observation_scores_as_the_compiled_loop(mru_run, name, extra):
+    """The env's compensation (and history estimate) and the compiled loop's are the same filter
+    on the same samples: ff-pd stepped from ``mru_band_rad_s`` observations scores as ``ff-pd``
+    itself, and from ``mru_history_s`` observations as ``ff-pd-history``."""
+    compiled = run_controller(resolve_policy(name), mru_run).metrics["heave_compensation_pct"]
+    policy = as_policy(StepperPolicy(baselines.make(name), {"mru_band_rad_s": DEFAULT_BAND_RAD_S,
+                                                             "mru_gain_window_s": DEFAULT_GAIN_WINDOW_S, **extra}))
     stepped = run_learned(policy, [mru_run])[0].metrics["heave_compensation_pct"]
     assert stepped == pytest.approx(compiled, abs=1e-6)
 
@@ -226,57 +228,95 @@ def test_follower_bound_is_the_sensor_error_and_bounds_the_causal_controllers(mr
     assert gain - 1.0 < mpc < gain + 0.1
 
 
-def _fit_draws(mru: str, n: int, first: int = 0, scored_s: float = 200.0):
-    """``n`` draws of every sea under ``mru`` (compensated as the causal controllers compensate it)."""
-    from eval.sensor_table import ESTIMATOR_FIT_ENV
 
-    config = AHCConfig.from_kwargs(**{**ESTIMATOR_FIT_ENV, "mru": mru}, episode_s=60.0 + scored_s, control_dt=0.05)
-    return [draw_episode(config, np.random.SeedSequence(7, spawn_key=(first + i,))) for i in range(n)], config
+def test_the_history_estimate_reads_only_the_past_and_fitted_on_the_truth_is_the_truth():
+    """``apply_history_estimate`` at instant j reads samples j, j-1, ... only (a change at j+1
+    leaves it as it was) and is the closed form; fitted where the samples are the truth, the
+    estimate is the truth to rounding; the acceleration column is left as shown."""
+    from ahc_env.sensors.estimator import apply_history_estimate, fit_history_weights, lagged_samples
 
-
-def test_the_estimate_reads_only_the_past_and_is_the_identity_under_the_ideal_sensor():
-    """``estimated_heave`` at instant j reads samples j, j-1, ... only (a change at j+1 leaves it
-    as it was), and fitted where the samples are the truth, the estimate is the truth to rounding."""
-    from ahc_env.sensors.accuracy import estimated_heave, fit_heave_estimator, lagged_samples
-
-    x = np.random.default_rng(0).normal(size=300)
-    w = np.random.default_rng(1).normal(size=40)
-    y = estimated_heave(x, w)
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(300, 3))
+    w = rng.normal(size=(80, 2))
+    y = apply_history_estimate(x, w)
     changed = x.copy()
     changed[151:] += 5.0
-    np.testing.assert_array_equal(estimated_heave(changed, w)[:151], y[:151])
-    assert y[100] == pytest.approx(float(x[100 - np.arange(40)] @ w), abs=1e-12)  # the closed form
-    assert np.all(lagged_samples(x, 3)[0] == x[0])  # before the start: the first sample
-    episodes, config = _fit_draws("ideal", 2)
-    weights = fit_heave_estimator(episodes, config.control_dt, 20, (60.0, 260.0))
-    for ep in episodes:
-        truth = true_heave(ep, config.control_dt)[1200:]
-        assert np.max(np.abs(estimated_heave(ep.mru[:, 0], weights)[1200:] - truth)) < 1e-6 * np.max(np.abs(truth))
+    np.testing.assert_array_equal(apply_history_estimate(changed, w)[:151], y[:151])
+    lags = np.concatenate([x[100 - np.arange(40), 0], x[100 - np.arange(40), 1]])
+    np.testing.assert_allclose(y[100, :2], lags @ w, atol=1e-12)
+    np.testing.assert_array_equal(y[:, 2], x[:, 2])
+    assert np.all(lagged_samples(x[:, 0], 3)[0] == x[0, 0])  # before the start: the first sample
+    config = AHCConfig.from_kwargs(sea_state="rough", episode_s=260.0, control_dt=0.05)
+    shown, truth = [], []
+    for i in range(2):
+        ep = draw_episode(config, np.random.SeedSequence(7, spawn_key=(i,)))
+        truth.append(ep.mru[:, :2].copy())
+        truth[-1][:1200] = np.nan  # the warm-up, left out of the fit
+        shown.append(ep.mru)
+    weights = fit_history_weights(shown, truth, 20)
+    for ep in shown:
+        est = apply_history_estimate(ep, weights)[1200:, :2]
+        assert np.max(np.abs(est - ep[1200:, :2])) < 1e-6 * np.max(np.abs(ep[1200:, :2]))
 
 
-def test_an_estimate_fitted_on_other_draws_beats_the_follower_under_the_realistic_mru():
-    """The follower's bound takes the compensated measurement for the truth; a 10 s causal linear
-    estimate fitted by least squares on other draws does better on draws it never saw (README,
-    "The causal controllers sit at the sensor's bound"): the bound is not a limit for a policy
-    with memory."""
-    from ahc_env.sensors.accuracy import estimator_bound_pct, fit_heave_estimator, follower_bound_pct
+def test_the_history_estimate_beats_the_follower_on_draws_it_was_not_fitted_on():
+    """The follower's bound takes the compensated measurement for the truth; the env's 10 s
+    estimate (``mru_history_s``, fitted on its own draws) is followed more closely, on average,
+    on the realistic MRU's draws of other seeds (README, "The causal controllers sit at the sensor's
+    bound"): the bound is not a limit for a causal policy with memory. Under the ideal sensor
+    the option changes nothing, bit for bit."""
+    from ahc_env.sensors.accuracy import follower_bound_pct
 
-    fit, config = _fit_draws("realistic", 8)
-    weights = fit_heave_estimator(fit, config.control_dt, 200, (60.0, 260.0))
-    unseen, _ = _fit_draws("realistic", 4, first=100)
-    follower = np.array([follower_bound_pct(ep, config.control_dt, (60.0, 260.0)) for ep in unseen])
-    estimate = np.array([estimator_bound_pct(ep, weights, config.control_dt, (60.0, 260.0)) for ep in unseen])
-    assert estimate.mean() > follower.mean() + 0.1, (follower, estimate)
+    window = (60.0, 260.0)
+    kwargs = dict(mru="realistic", mru_band_rad_s=DEFAULT_BAND_RAD_S, mru_gain_window_s=DEFAULT_GAIN_WINDOW_S,
+                  episode_s=260.0, control_dt=0.05, randomize={"hs_m": [1.0, 6.5], "tp_s": [5.5, 17.0],
+                                                               "heading_deg": [0.0, 360.0]})
+    plain, history = AHCConfig.from_kwargs(**kwargs), AHCConfig.from_kwargs(**kwargs, mru_history_s=10.0)
+    def seed(i):  # a fresh one per draw: drawing spawns its children
+        return np.random.SeedSequence(11, spawn_key=(i,))
+
+    gains = [follower_bound_pct(draw_episode(history, seed(i)), 0.05, window)
+             - follower_bound_pct(draw_episode(plain, seed(i)), 0.05, window) for i in range(6)]
+    assert np.mean(gains) > 0.1, gains  # on average: a draw's 200 s can go either way (-0.7 to +2.7 here)
+    ideal = {**kwargs, "mru": "ideal"}
+    np.testing.assert_array_equal(draw_episode(AHCConfig.from_kwargs(**ideal, mru_history_s=10.0), seed(0)).mru,
+                                  draw_episode(AHCConfig.from_kwargs(**ideal), seed(0)).mru)
+
+
+def test_ff_pd_history_beats_ff_pd_under_the_realistic_mru_and_is_ff_pd_under_the_ideal_sensor():
+    """The same law on the estimate: above ``ff-pd`` in the moderate and swell MRU seas on seeds
+    outside the evaluation's (40, 200 s; README "Baselines": +0.57 and +0.48 over seeds 40-42, the
+    full 1000 s), and the same history, bit for bit, under the ideal sensor."""
+    scores = {}
+    for scenario in ("mru-moderate", "swell", "moderate"):
+        prepared, = prepare([get_scenario(scenario)], 40, 200.0)
+        for name in ("ff-pd", "ff-pd-history"):
+            scores[scenario, name] = run_controller(resolve_policy(name), prepared)
+    for scenario in ("mru-moderate", "swell"):
+        assert (scores[scenario, "ff-pd-history"].metrics["heave_compensation_pct"]
+                > scores[scenario, "ff-pd"].metrics["heave_compensation_pct"] + 0.05), scenario
+    assert (scores["moderate", "ff-pd-history"].metrics["heave_compensation_pct"]
+            == scores["moderate", "ff-pd"].metrics["heave_compensation_pct"])
 
 
 @pytest.mark.parametrize("call, message", [
-    (lambda f: f["lagged"](np.zeros(5), 0), "taps must be a whole number >= 1"),
-    (lambda f: f["lagged"](np.zeros((5, 2)), 3), "samples must be a non-empty 1-d array"),
-    (lambda f: f["fit"]([], 0.05, 10), "episodes must hold at least one episode"),
-    (lambda f: f["estimate"](np.zeros(5), np.array([1.0, np.nan])), "weights must be a non-empty 1-d array of finite"),
+    (lambda: AHCConfig.from_kwargs(mru="realistic", mru_band_rad_s=0.075, mru_history_s=-1.0),
+     "mru_history_s must be a finite history length >= 0 s"),
+    (lambda: AHCConfig.from_kwargs(mru="realistic", mru_history_s=10.0), "mru_history_s > 0 .* needs mru_band_rad_s > 0"),
+    (lambda: FFPDConfig(mru_history_s="10"), "mru_history_s must be a finite history length"),
+    (lambda: FFPDConfig(mru_band_rad_s=0.0, mru_gain_window_s=0.0, mru_history_s=10.0), "needs mru_band_rad_s > 0"),
+    (lambda: _estimator().lagged_samples(np.zeros(5), 0), "taps must be a whole number >= 1"),
+    (lambda: _estimator().apply_history_estimate(np.zeros((5, 1)), np.zeros((4, 2))), "samples must have shape"),
+    (lambda: _estimator().apply_history_estimate(np.zeros((5, 3)), np.zeros((3, 2))), "weights must be finite"),
+    (lambda: _estimator().fit_history_weights([], [], 10), "equally many"),
+    (lambda: _estimator().fit_history_weights([np.zeros((5, 3))], [np.zeros((5, 2))], 10), "fewer than the 20 weights"),
 ])
-def test_bad_estimator_input_is_named(call, message):
-    from ahc_env.sensors.accuracy import estimated_heave, fit_heave_estimator, lagged_samples
-
+def test_bad_history_settings_are_named(call, message):
     with pytest.raises(ValueError, match=message):
-        call({"lagged": lagged_samples, "fit": fit_heave_estimator, "estimate": estimated_heave})
+        call()
+
+
+def _estimator():
+    import ahc_env.sensors.estimator as estimator
+
+    return estimator

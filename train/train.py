@@ -89,6 +89,8 @@ def interface_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
         out["mru_band_rad_s"] = c.mru_band_rad_s
     if c.mru_gain_window_s != 0:
         out["mru_gain_window_s"] = c.mru_gain_window_s
+    if c.mru_history_s != 0:
+        out["mru_history_s"] = c.mru_history_s
     return out
 
 

@@ -147,6 +147,10 @@ class AHCEnv(gym.Env):
     - ``mru_gain_window_s``: with ``mru_band_rad_s`` > 0, also divides them by the compensated
       chain's in-band gain at the heave's mean frequency over an exponential window of this
       length, s (0, default: not; 30 is the causal controllers' window). Part of an agent's interface.
+    - ``mru_history_s``: with ``mru_band_rad_s`` > 0, shows the heave and heave rate as a causal
+      linear estimate from the last ``mru_history_s`` s of their compensated samples, fitted on
+      simulated draws of the unit (:mod:`ahc_env.sensors.estimator`, :mod:`ahc_env.envs.history`;
+      0, default: the compensated samples; 10 is `ff-pd-history`'s). Part of an agent's interface.
     - ``obs_history``: frames of measurements in the observation (1: the current one only);
       memory for a feed-forward policy (filtering, rates), stacked inside the env so every
       framework and the leaderboard see the same input.

@@ -16,6 +16,7 @@ from ahc_env.sea.noise import PAPER_DISTURBANCE, PAPER_NOISE, FlatBand
 from ahc_env.sea.spreading import require_spreading
 from ahc_env.sea.spectra import SEA_STATES, SeaState, sea_state_from
 from ahc_env.sensors.compensation import require_band_edge, require_gain_window
+from ahc_env.sensors.estimator import require_history
 from ahc_env.sensors.mru import MRU_PRESETS, MRUParams, mru_params_from
 from ahc_env.vessel.motion import CraneGeometry
 from ahc_env.vessel.rao import RaoTable, read_rao_csv
@@ -78,6 +79,7 @@ class AHCConfig:
     obs_history: int = 1
     mru_band_rad_s: float = 0.0
     mru_gain_window_s: float = 0.0
+    mru_history_s: float = 0.0
     #: Per-episode choices of ``randomize``'s list keys, parsed: name -> tuple of values.
     choices: Mapping[str, tuple[Any, ...]] | None = None
 
@@ -110,6 +112,7 @@ class AHCConfig:
         obs_history: int = 1,
         mru_band_rad_s: float = 0.0,
         mru_gain_window_s: float = 0.0,
+        mru_history_s: float = 0.0,
     ) -> "AHCConfig":
         """Parse and validate the env's keyword arguments (ValueError names the argument)."""
         sea = sea_state_from(sea_state)
@@ -179,6 +182,10 @@ class AHCConfig:
         if window > 0 and not band > 0:
             raise ValueError("mru_gain_window_s > 0 corrects the compensated chain's gain: it needs "
                              f"mru_band_rad_s > 0 (the compensation), got mru_band_rad_s {mru_band_rad_s!r}")
+        history_s = require_history("mru_history_s", mru_history_s)
+        if history_s > 0 and not band > 0:
+            raise ValueError("mru_history_s > 0 estimates the heave from the compensated samples' history: it needs "
+                             f"mru_band_rad_s > 0 (the compensation), got mru_band_rad_s {mru_band_rad_s!r}")
         return cls(
             sea_state=sea, heading_deg=heading, episode_s=episode, control_dt=control, sim_dt=sim,
             disturbance=disturbance_band, noise=noise_band,
@@ -190,7 +197,7 @@ class AHCConfig:
             record_s=record, setpoint_step=setpoint_step,
             mru=sensor, spreading_s=require_spreading(spreading_s), preview=preview,
             obs_history=int(history), choices=choices,
-            mru_band_rad_s=band, mru_gain_window_s=window,
+            mru_band_rad_s=band, mru_gain_window_s=window, mru_history_s=history_s,
         )
 
     @property

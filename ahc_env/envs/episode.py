@@ -17,7 +17,8 @@ from ahc_env.plant import WinchDiscretization, WinchParams, discretize
 from ahc_env.sea.record import SampledSignal
 from ahc_env.sea.spectra import SeaState
 from ahc_env.sensors.compensation import compensate_heave
-from ahc_env.sensors.mru import MRUOutput, mru_measure
+from ahc_env.sensors.estimator import apply_history_estimate, history_taps
+from ahc_env.sensors.mru import MRUOutput, MRUParams, mru_measure
 from ahc_env.sensors.predictor import predicted_preview
 from ahc_env.vessel import CraneGeometry, expected_net_heave_rms, kcs_rao, simulate_vessel_motion
 from ahc_env.vessel.motion import expected_short_crested_rms
@@ -104,6 +105,9 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence) -> Episode:
         mru = mru_output.at(t)
         if config.mru_band_rad_s > 0:  # the policy's own filter on the samples it is shown
             mru = compensate_heave(mru, sensor, config.control_dt, config.mru_band_rad_s, config.mru_gain_window_s)
+        if config.mru_history_s > 0:
+            mru = estimate_from_history(mru, sensor, config.control_dt, config.mru_band_rad_s,
+                                        config.mru_gain_window_s, config.mru_history_s)
     lead = np.arange(1, config.preview_steps + 1) * config.preview_dt
     if not config.preview_steps:
         preview = np.zeros((t.size, 0))
@@ -153,6 +157,18 @@ def true_heave(episode: Episode, control_dt: float) -> np.ndarray:
     if episode.mru_output is None:
         return episode.mru[:, 0]
     return episode.net_heave.evaluate(np.arange(episode.mru.shape[0]) * control_dt)
+
+
+def estimate_from_history(samples: np.ndarray, sensor: MRUParams, control_dt: float, band_rad_s: float,
+                          gain_window_s: float, history_s: float) -> np.ndarray:
+    """Compensated ``samples`` (heave, rate, acceleration every ``control_dt`` s) with heave and
+    rate replaced by their estimate from the last ``history_s`` s (:mod:`ahc_env.sensors.estimator`,
+    the weights :func:`ahc_env.envs.history.history_weights` fits for this unit and compensation)."""
+    from ahc_env.envs.history import history_weights  # it draws episodes itself
+
+    weights = history_weights(sensor, round(float(control_dt), 12), float(band_rad_s), float(gain_window_s),
+                              history_taps(history_s, control_dt))
+    return apply_history_estimate(samples, weights)
 
 
 def measured_heave(episode: Episode, t_s: np.ndarray) -> np.ndarray:

@@ -7,7 +7,6 @@ evaluation seeds, which belong to ``eval``).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,76 +74,3 @@ def follower_bound_pct(episode: Episode, control_dt: float, window_s: tuple[floa
     inside = window_mask(t, window_s)
     truth = true_heave(episode, control_dt)[inside]
     return heave_compensation_pct(truth, truth - episode.mru[inside, 0])
-
-
-def lagged_samples(samples: np.ndarray, taps: int) -> np.ndarray:
-    """``(m, taps)``: column ``k`` holds ``samples`` delayed by ``k`` instants, the first sample
-    standing in before the start (so row ``j`` reads instants ``j, j - 1, ..., j - taps + 1``
-    only: causal)."""
-    x = np.asarray(samples, dtype=float)
-    if x.ndim != 1 or x.size == 0:
-        raise ValueError(f"samples must be a non-empty 1-d array, got shape {x.shape}")
-    if isinstance(taps, bool) or not isinstance(taps, (int, np.integer)) or taps < 1:
-        raise ValueError(f"taps must be a whole number >= 1, got {taps!r}")
-    padded = np.concatenate([np.full(taps - 1, x[0]), x])
-    return np.lib.stride_tricks.sliding_window_view(padded, taps)[:, ::-1]
-
-
-def fit_heave_estimator(episodes: Sequence[Episode], control_dt: float, taps: int,
-                        window_s: tuple[float, float] = SCORE_WINDOW_S) -> np.ndarray:
-    """Weights of the causal linear estimate of the true net heave from the last ``taps`` heave
-    samples the sensor showed, least squares over the control instants inside ``window_s`` of
-    ``episodes``.
-
-    The follower's bound (:func:`follower_bound_pct`) takes the measurement for the truth; this
-    asks what the samples' own history knows beyond it: a Wiener filter fitted on data, whose
-    score on other draws (:func:`estimator_bound_pct`) shows how much better a causal policy with
-    memory could do than the bound. Under the ideal sensor the fit is the identity.
-
-    Parameters
-    ----------
-    episodes : sequence of Episode
-        The draws fitted on (drawn with the sensor and compensation to be estimated through).
-    control_dt : float
-        The samples' period, s (the episodes' control period).
-    taps : int
-        Samples of history, the current one included (``taps * control_dt`` s).
-    window_s : tuple of float
-        The instants fitted on, half-open, s (the warm-up left out).
-
-    Returns
-    -------
-    ndarray, shape (taps,)
-        ``w``: the estimate at instant ``j`` is ``sum_k w[k] * shown[j - k]`` (:func:`estimated_heave`).
-    """
-    if not episodes:
-        raise ValueError("episodes must hold at least one episode to fit on")
-    # Least squares by a QR factor carried from episode to episode: [X | y] of all the draws
-    # would not fit in memory, and the normal equations would square the conditioning of the
-    # nearly collinear lags of a smooth record.
-    factor = np.zeros((0, taps + 1))
-    for episode in episodes:
-        t = np.arange(episode.mru.shape[0]) * control_dt
-        inside = window_mask(t, window_s)
-        block = np.column_stack([lagged_samples(episode.mru[:, 0], taps)[inside], true_heave(episode, control_dt)[inside]])
-        factor = np.linalg.qr(np.vstack([factor, block]), mode="r")
-    return np.linalg.lstsq(factor[:taps, :taps], factor[:taps, taps], rcond=None)[0]
-
-
-def estimated_heave(samples: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """The causal estimate ``sum_k weights[k] * samples[j - k]`` at every instant ``j``, m
-    (:func:`fit_heave_estimator`'s weights on the heave samples a sensor showed)."""
-    w = np.asarray(weights, dtype=float)
-    if w.ndim != 1 or w.size == 0 or not np.all(np.isfinite(w)):
-        raise ValueError(f"weights must be a non-empty 1-d array of finite numbers, got shape {w.shape}")
-    return lagged_samples(samples, w.size) @ w
-
-
-def estimator_bound_pct(episode: Episode, weights: np.ndarray, control_dt: float,
-                        window_s: tuple[float, float] = SCORE_WINDOW_S) -> float:
-    """Heave compensation of a payload that follows :func:`estimated_heave` exactly, %: the
-    follower's bound (:func:`follower_bound_pct`) with the fitted estimate for the measurement."""
-    t = np.arange(episode.mru.shape[0]) * control_dt
-    inside = window_mask(t, window_s)
-    truth = true_heave(episode, control_dt)[inside]
-    return heave_compensation_pct(truth, truth - estimated_heave(episode.mru[:, 0], weights)[inside])
