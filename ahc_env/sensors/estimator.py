@@ -9,10 +9,10 @@ spectra: the estimate at control instant ``j`` is
 
     [z_hat, v_hat](j) = sum_k  W_z[k] z_shown(j - k) + W_v[k] v_shown(j - k),   k = 0 .. taps - 1,
 
-the weights ``W`` least squares against the truth on simulated draws (:func:`fit_history_weights`;
-the draws, from a seed space of their own, are :func:`ahc_env.envs.history.history_weights`'). It
-reads only samples up to ``j`` and the fitted unit's simulated behaviour, never the run's truth.
-The acceleration column is left as shown.
+the weights ``W`` least squares against the truth on simulated draws of the unit
+(:func:`fit_history_weights`; :func:`ahc_env.envs.history.history_weights` draws them from a seed
+space of their own). It reads only samples up to ``j`` and the unit's simulated behaviour, never
+the run's truth. The acceleration column is left as shown.
 """
 
 from __future__ import annotations
