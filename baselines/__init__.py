@@ -1,5 +1,6 @@
 """Classical baselines of the study (PD, LQI, MPC, SMC), the causal controllers that see what the
-agents see (ff-pd, ff-pd-history, lqg, mpc-predict, mpc-predict-6s) and the physical-limit oracle.
+agents see (ff-pd, lqg, mpc-predict, mpc-predict-6s; ff-pd-history and mpc-predict-6s-history
+on the heave estimated from its history) and the physical-limit oracle.
 
 ``baselines.make("pd")`` builds one by name (case-insensitive); :data:`NAMES` lists them.
 ``baselines.make("lqi", nominal=WinchParams(...))`` designs it on another nominal model.
@@ -63,8 +64,9 @@ def _lqg(nominal: WinchParams) -> Controller:
 
 def _mpc_predict(name: str) -> Builder:
     def build(nominal: WinchParams) -> Controller:
-        from baselines.mpc_predict import CONFIGS, MPCPredictController
-        return MPCPredictController(CONFIGS[name], nominal=nominal)
+        from baselines.lqg import LQGConfig
+        from baselines.mpc_predict import CONFIGS, ESTIMATORS, MPCPredictController
+        return MPCPredictController(CONFIGS[name], ESTIMATORS.get(name, LQGConfig()), nominal=nominal)
     return build
 
 
@@ -91,6 +93,7 @@ _REGISTRY: dict[str, Builder] = {
     "lqg": _lqg,
     "mpc-predict": _mpc_predict("mpc-predict"),
     "mpc-predict-6s": _mpc_predict("mpc-predict-6s"),
+    "mpc-predict-6s-history": _mpc_predict("mpc-predict-6s-history"),
 }
 #: Registered controller names.
 NAMES = tuple(_REGISTRY)

@@ -35,6 +35,7 @@ import scipy.linalg
 
 from ahc_env.plant import WinchParams, discretize
 from ahc_env.sensors.compensation import DEFAULT_BAND_RAD_S, DEFAULT_GAIN_WINDOW_S, require_band_edge, require_gain_window
+from ahc_env.sensors.estimator import require_history
 from baselines.base import COMMAND_LIMIT, Controller, LoopHistory, LoopInputs
 from baselines.causal_loop import LAW_LQG, CausalLaw, run_causal
 from baselines.ff_pd import FFPDConfig, ff_pd_gains
@@ -67,6 +68,9 @@ class LQGConfig:
     mru_gain_window_s : float
         Window of the compensation's in-band gain correction, s (0: none; without the
         compensation there is no gain to correct).
+    mru_history_s : float
+        History the heave and rate are then estimated from, s (0: none; 10 for
+        ``mpc-predict-6s-history``; :mod:`ahc_env.sensors.estimator`).
     """
 
     control_dt: float = 0.05
@@ -82,6 +86,7 @@ class LQGConfig:
     command_limit: float = COMMAND_LIMIT
     mru_band_rad_s: float = DEFAULT_BAND_RAD_S
     mru_gain_window_s: float = DEFAULT_GAIN_WINDOW_S
+    mru_history_s: float = 0.0
 
     def __post_init__(self):
         for name in ("control_dt", "q", "rho", "fit_s", "refit_s", "window_s", "command_limit", "encoder_std_m",
@@ -91,6 +96,9 @@ class LQGConfig:
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
         require_band_edge("mru_band_rad_s", self.mru_band_rad_s)
         require_gain_window("mru_gain_window_s", self.mru_gain_window_s)
+        if require_history("mru_history_s", self.mru_history_s) > 0 and not self.mru_band_rad_s > 0:
+            raise ValueError("mru_history_s > 0 estimates from the compensated samples: it needs mru_band_rad_s > 0, "
+                             f"got {self.mru_band_rad_s!r}")
         if self.preview_steps < 1 or self.order < 1:
             raise ValueError("preview_steps and order must be >= 1")
         if self.window_s < self.fit_s:
@@ -165,7 +173,7 @@ class LQGController(Controller):
         c = self.config
         return CausalLaw(LAW_LQG, self.ff, c.control_dt, c.command_limit, kalman=self.kf_gain, lq=(self.K, self.Kf),
                          mru_band_rad_s=c.mru_band_rad_s, mru_gain_window_s=c.mru_gain_window_s,
-                         **self.predictor_args(c.preview_steps))
+                         mru_history_s=c.mru_history_s, **self.predictor_args(c.preview_steps))
 
     def run(self, inputs: LoopInputs) -> LoopHistory:
         return run_causal(self.causal_law(), inputs)

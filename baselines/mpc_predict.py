@@ -35,8 +35,14 @@ PREDICT = replace(TUNED, name="mpc-predict", preview=True, Np=80, Nc=40)
 #: rough-beam by under 0.03. Its QP has 60 moves against 40: 2.3 times the compute in a moderate
 #: sea, 4-5 times where the stops bind (``benchmarks/bench_causal.py``).
 PREDICT_6S = replace(PREDICT, name="mpc-predict-6s", Np=120, Nc=60)
+#: The 6 s MPC on the heave and rate estimated from their last 10 s of compensated samples
+#: (``LQGConfig.mru_history_s``, :mod:`ahc_env.sensors.estimator`): under the realistic MRU it
+#: gained 0.6 point in mru-moderate and 0.45 in swell on seeds 40-42 (README "Baselines").
+PREDICT_6S_HISTORY = replace(PREDICT_6S, name="mpc-predict-6s-history")
 #: The registered ``mpc-predict`` variants by name.
-CONFIGS = {c.name: c for c in (PREDICT, PREDICT_6S)}
+CONFIGS = {c.name: c for c in (PREDICT, PREDICT_6S, PREDICT_6S_HISTORY)}
+#: Each variant's predictor and filter settings (default ``LQGConfig()``).
+ESTIMATORS = {PREDICT_6S_HISTORY.name: LQGConfig(mru_history_s=10.0)}
 
 
 class MPCPredictController(Controller):
@@ -74,7 +80,7 @@ class MPCPredictController(Controller):
         return CausalLaw(LAW_MPC, self.ff, c.Ts, c.command_limit, n_fit=e.samples(e.fit_s),
                          refit_every=e.samples(e.refit_s), order=e.order, window=e.samples(e.window_s),
                          horizon=c.Np, kalman=self.kf_gain, mru_band_rad_s=e.mru_band_rad_s,
-                         mru_gain_window_s=e.mru_gain_window_s,
+                         mru_gain_window_s=e.mru_gain_window_s, mru_history_s=e.mru_history_s,
                          mpc=(qp.Fx, qp.Fr, qp.r_weight, qp.J, qp.G, qp.Gt, qp.h0, qp.hx))
 
     def run(self, inputs: LoopInputs) -> LoopHistory:

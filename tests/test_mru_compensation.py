@@ -253,7 +253,7 @@ def test_the_history_estimate_reads_only_the_past_and_fitted_on_the_truth_is_the
         truth.append(ep.mru[:, :2].copy())
         truth[-1][:1200] = np.nan  # the warm-up, left out of the fit
         shown.append(ep.mru)
-    weights = fit_history_weights(shown, truth, 20)
+    weights = fit_history_weights(shown, truth, 20, ridge=0.0)
     for ep in shown:
         est = apply_history_estimate(ep, weights)[1200:, :2]
         assert np.max(np.abs(est - ep[1200:, :2])) < 1e-6 * np.max(np.abs(ep[1200:, :2]))
@@ -283,20 +283,19 @@ def test_the_history_estimate_beats_the_follower_on_draws_it_was_not_fitted_on()
                                   draw_episode(AHCConfig.from_kwargs(**ideal), seed(0)).mru)
 
 
-def test_ff_pd_history_beats_ff_pd_under_the_realistic_mru_and_is_ff_pd_under_the_ideal_sensor():
-    """The same law on the estimate: above ``ff-pd`` in the moderate and swell MRU seas on seeds
-    outside the evaluation's (40, 200 s; README "Baselines": +0.57 and +0.48 over seeds 40-42, the
-    full 1000 s), and the same history, bit for bit, under the ideal sensor."""
+@pytest.mark.parametrize("base", ["ff-pd", "mpc-predict-6s"])
+def test_a_law_on_the_history_estimate_beats_its_base_under_the_realistic_mru_and_is_it_under_the_ideal_sensor(base):
+    """The same law on the estimate (``BASE-history``): above its base in the moderate and swell
+    MRU seas on a seed outside the evaluation's (40, 200 s; README "Baselines": +0.3 to +0.6 over
+    seeds 40-42, the full 1000 s), and the same run, bit for bit, under the ideal sensor."""
     scores = {}
     for scenario in ("mru-moderate", "swell", "moderate"):
         prepared, = prepare([get_scenario(scenario)], 40, 200.0)
-        for name in ("ff-pd", "ff-pd-history"):
-            scores[scenario, name] = run_controller(resolve_policy(name), prepared)
+        for name in (base, f"{base}-history"):
+            scores[scenario, name] = run_controller(resolve_policy(name), prepared).metrics["heave_compensation_pct"]
     for scenario in ("mru-moderate", "swell"):
-        assert (scores[scenario, "ff-pd-history"].metrics["heave_compensation_pct"]
-                > scores[scenario, "ff-pd"].metrics["heave_compensation_pct"] + 0.05), scenario
-    assert (scores["moderate", "ff-pd-history"].metrics["heave_compensation_pct"]
-            == scores["moderate", "ff-pd"].metrics["heave_compensation_pct"])
+        assert scores[scenario, f"{base}-history"] > scores[scenario, base] + 0.05, (scenario, scores)
+    assert scores["moderate", f"{base}-history"] == scores["moderate", base]
 
 
 @pytest.mark.parametrize("call, message", [
@@ -309,6 +308,7 @@ def test_ff_pd_history_beats_ff_pd_under_the_realistic_mru_and_is_ff_pd_under_th
     (lambda: _estimator().apply_history_estimate(np.zeros((5, 1)), np.zeros((4, 2))), "samples must have shape"),
     (lambda: _estimator().apply_history_estimate(np.zeros((5, 3)), np.zeros((3, 2))), "weights must be finite"),
     (lambda: _estimator().fit_history_weights([], [], 10), "equally many"),
+    (lambda: _estimator().fit_history_weights([np.zeros((5, 3))], [np.zeros((5, 2))], 1, ridge=-1.0), "ridge must be"),
     (lambda: _estimator().fit_history_weights([np.zeros((5, 3))], [np.zeros((5, 2))], 10), "fewer than the 20 weights"),
 ])
 def test_bad_history_settings_are_named(call, message):

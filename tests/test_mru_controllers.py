@@ -50,7 +50,8 @@ OUTPUT_ARGS = {"rope", "command", "swash", "solve_ns", "iters", "status", "n_act
 CAUSAL = [n for n in baselines.NAMES if baselines.make(n).knowledge == "causal"]
 # The controllers whose closed loop is one of MODULES' (a new controller with its own compiled
 # loop is still covered by the reads of the truth, check 1).
-LOOP_CAUSAL = ["pd", "lqi", "mpc-causal", "smc-fd", "ff-pd", "ff-pd-history", "lqg", "mpc-predict", "mpc-predict-6s"]
+LOOP_CAUSAL = ["pd", "lqi", "mpc-causal", "smc-fd", "ff-pd", "ff-pd-history", "lqg", "mpc-predict", "mpc-predict-6s",
+               "mpc-predict-6s-history"]
 LOOP_PREVIEW = ["mpc", "mpc-tuned", "smc", "smc-eq37"]
 # The causal controllers that compensate the fitted MRU's heave filter before their law reads it.
 COMPENSATING = ["ff-pd", "lqg", "mpc-predict", "mpc-predict-6s"]
@@ -165,7 +166,7 @@ def test_causal_loops_never_receive_the_true_heave(name, realistic, recorder):
         ref = np.asarray(args[REFERENCE_ARG[fname]])
         if name == "smc-fd":
             expected = finite_difference_derivatives(inputs.measured_reference[0], inputs.dt_s, 0.1)
-        elif name == "ff-pd-history":  # the heave estimated from its last 10 s of compensated samples
+        elif name.endswith("-history"):  # the heave estimated from its last 10 s of compensated samples
             expected = compensated_measurement(inputs, inputs.steps_per(0.05), DEFAULT_BAND_RAD_S,
                                                DEFAULT_GAIN_WINDOW_S, 10.0)[0]
         elif name in COMPENSATING:

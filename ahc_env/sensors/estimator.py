@@ -9,7 +9,7 @@ spectra: the estimate at control instant ``j`` is
 
     [z_hat, v_hat](j) = sum_k  W_z[k] z_shown(j - k) + W_v[k] v_shown(j - k),   k = 0 .. taps - 1,
 
-the weights ``W`` least squares against the truth on simulated draws of the unit
+the weights ``W`` ridge-regularised least squares against the truth on simulated draws of the unit
 (:func:`fit_history_weights`; :func:`ahc_env.envs.history.history_weights` draws them from a seed
 space of their own). It reads only samples up to ``j`` and the unit's simulated behaviour, never
 the run's truth. The acceleration column is left as shown.
@@ -62,8 +62,17 @@ def history_matrix(samples: np.ndarray, taps: int) -> np.ndarray:
     return np.concatenate([lagged_samples(x[:, c], taps) for c in range(ESTIMATED_COLUMNS)], axis=1)
 
 
-def fit_history_weights(shown: Sequence[np.ndarray], truth: Sequence[np.ndarray], taps: int) -> np.ndarray:
-    """Least-squares weights of the estimate (module docstring) from pairs of records.
+#: Ridge of the fit, relative to the mean squared lag: without it the weights reach +-400 with
+#: alternating signs and pass the samples' high frequencies on, which the MPCs' and ``lqg``'s AR
+#: predictor then fits (they lost 0.1-2.1 points on it); 1e-9 was the best of 0 and 1e-10 to 1e-6
+#: for ``ff-pd``, ``lqg`` and ``mpc-predict`` on seeds 40-42 of mru-moderate and swell (README
+#: "Baselines"), |w| up to 22.
+DEFAULT_RIDGE = 1e-9
+
+
+def fit_history_weights(shown: Sequence[np.ndarray], truth: Sequence[np.ndarray], taps: int,
+                        ridge: float = DEFAULT_RIDGE) -> np.ndarray:
+    """Ridge-regularised least-squares weights of the estimate (module docstring) from pairs of records.
 
     Parameters
     ----------
@@ -74,6 +83,9 @@ def fit_history_weights(shown: Sequence[np.ndarray], truth: Sequence[np.ndarray]
         fit (e.g. a warm-up), their lags still read.
     taps : int
         Samples of history per column, the current one included.
+    ridge : float
+        ``lambda`` of the penalty ``lambda ||W||^2`` relative to ``trace(X^T X) / n``, the lags'
+        mean squared column norm, >= 0 (0: plain least squares).
 
     Returns
     -------
@@ -81,6 +93,8 @@ def fit_history_weights(shown: Sequence[np.ndarray], truth: Sequence[np.ndarray]
         ``W``: the estimate is ``history_matrix(shown, taps) @ W`` (:func:`apply_history_estimate`).
     """
     taps = _require_taps(taps)
+    if isinstance(ridge, bool) or not isinstance(ridge, (int, float)) or not (math.isfinite(ridge) and ridge >= 0):
+        raise ValueError(f"ridge must be a finite number >= 0 (0: plain least squares), got {ridge!r}")
     if not shown or len(shown) != len(truth):
         raise ValueError(f"shown and truth must be equally many (>= 1) records, got {len(shown)} and {len(truth)}")
     # Least squares by a QR factor carried from record to record: [X | y] of every record would not
@@ -97,7 +111,9 @@ def fit_history_weights(shown: Sequence[np.ndarray], truth: Sequence[np.ndarray]
     n = ESTIMATED_COLUMNS * taps
     if factor.shape[0] < n:
         raise ValueError(f"the records hold {factor.shape[0]} fitted instants, fewer than the {n} weights")
-    return np.linalg.lstsq(factor[:n, :n], factor[:n, n:], rcond=None)[0]
+    r, qty = factor[:n, :n], factor[:n, n:]
+    penalty = math.sqrt(ridge * float(np.sum(r * r)) / n) * np.eye(n)  # sum(r^2) = trace(X^T X)
+    return np.linalg.lstsq(np.vstack([r, penalty]), np.vstack([qty, np.zeros((n, 2))]), rcond=None)[0]
 
 
 def apply_history_estimate(samples: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -125,5 +141,5 @@ def _require_samples(samples: np.ndarray) -> np.ndarray:
     return x
 
 
-__all__ = ["ESTIMATED_COLUMNS", "apply_history_estimate", "fit_history_weights", "history_matrix", "history_taps",
+__all__ = ["DEFAULT_RIDGE", "ESTIMATED_COLUMNS", "apply_history_estimate", "fit_history_weights", "history_matrix", "history_taps",
            "lagged_samples", "require_history"]
