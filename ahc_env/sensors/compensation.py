@@ -52,27 +52,28 @@ DEFAULT_BAND_RAD_S = 0.075
 DEFAULT_GAIN_WINDOW_S = 30.0
 
 
-def _require_setting(name: str, value: object, unit: str, off: str, default: float, who: str) -> float:
-    """``value`` as a finite setting >= 0 (0: ``off``); ValueError naming ``name`` and the allowed
-    values otherwise (booleans, text and non-numbers included)."""
+def require_setting(name: str, value: object, what: str, unit: str, allowed: str) -> float:
+    """``value`` as a finite setting >= 0; ValueError naming ``name``, ``what`` it is and the
+    ``allowed`` values otherwise (booleans, text and non-numbers included)."""
     try:
         x = float(value) if not isinstance(value, (bool, str)) else math.nan
     except (TypeError, ValueError):
         x = math.nan
     if not (math.isfinite(x) and x >= 0):
-        raise ValueError(f"{name} must be a finite {who} >= 0 {unit} (0: {off}; {default} the causal "
-                         f"controllers' {who}), got {value!r}")
+        raise ValueError(f"{name} must be a finite {what} >= 0 {unit} ({allowed}), got {value!r}")
     return x
 
 
 def require_band_edge(name: str, value: object) -> float:
     """``value`` as a band edge setting, rad/s: finite and >= 0, 0 meaning no compensation."""
-    return _require_setting(name, value, "rad/s", "the MRU's output as it is", DEFAULT_BAND_RAD_S, "band edge")
+    return require_setting(name, value, "band edge", "rad/s",
+                           f"0: the MRU's output as it is; {DEFAULT_BAND_RAD_S} the causal controllers' band edge")
 
 
 def require_gain_window(name: str, value: object) -> float:
     """``value`` as the in-band gain's window, s: finite and >= 0, 0 meaning no gain correction."""
-    return _require_setting(name, value, "s", "no in-band gain correction", DEFAULT_GAIN_WINDOW_S, "window")
+    return require_setting(name, value, "window", "s",
+                           f"0: no in-band gain correction; {DEFAULT_GAIN_WINDOW_S} the causal controllers' window")
 
 
 def compensation_transfer(params: MRUParams, band_rad_s: float = DEFAULT_BAND_RAD_S) -> tuple[np.ndarray, np.ndarray]:
@@ -186,4 +187,4 @@ def compensate_heave(samples: np.ndarray, params: MRUParams, sample_dt_s: float,
 
 
 __all__ = ["DEFAULT_BAND_RAD_S", "DEFAULT_GAIN_WINDOW_S", "chain_gain", "compensate_heave", "compensation_transfer",
-           "in_band_gain", "require_band_edge", "require_gain_window"]
+           "in_band_gain", "require_band_edge", "require_gain_window", "require_setting"]

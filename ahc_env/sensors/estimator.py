@@ -22,6 +22,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ahc_env.sensors.compensation import require_setting
+
 #: Samples' columns the estimate reads and replaces: heave (m) and heave rate (m/s).
 ESTIMATED_COLUMNS = 2
 
@@ -29,14 +31,8 @@ ESTIMATED_COLUMNS = 2
 def require_history(name: str, value: object) -> float:
     """``value`` as a history length setting, s: finite and >= 0, 0 meaning no estimate (the
     compensated samples as they are); ValueError naming ``name`` otherwise."""
-    try:
-        x = float(value) if not isinstance(value, (bool, str)) else math.nan
-    except (TypeError, ValueError):
-        x = math.nan
-    if not (math.isfinite(x) and x >= 0):
-        raise ValueError(f"{name} must be a finite history length >= 0 s (0: the compensated samples as they are; "
-                         f"10 the ff-pd-history controller's), got {value!r}")
-    return x
+    return require_setting(name, value, "history length", "s",
+                           "0: the compensated samples as they are; 10 the -history controllers'")
 
 
 def history_taps(history_s: float, control_dt: float) -> int:
