@@ -83,10 +83,13 @@ def test_sigkilled_driver_keeps_whole_rows_and_resume_completes_the_rest(local_r
     clean.mkdir()
     proc = subprocess.Popen([sys.executable, "-m", "eval.cli", *suite, "--executor", "ray", "--ray-address", address],
                             cwd=clean, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 60
+    # The loop ends as soon as two rows are stored; the deadline only bounds a machine under load
+    # (60 s ran out once with two trainings beside the suite on 2 cores).
+    deadline = time.monotonic() + 300
     while _poll_count(db_path) < 2 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.01)
     assert proc.poll() is None, f"the driver ended before it was killed: {proc.stderr.read().decode()[-2000:]}"
+    assert _poll_count(db_path) >= 2, "the driver stored fewer than 2 rows in 300 s; nothing to test the kill on"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(10)
     proc.stderr.close()
