@@ -96,9 +96,7 @@ class LQGConfig:
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
         require_band_edge("mru_band_rad_s", self.mru_band_rad_s)
         require_gain_window("mru_gain_window_s", self.mru_gain_window_s)
-        if require_history("mru_history_s", self.mru_history_s) > 0 and not self.mru_band_rad_s > 0:
-            raise ValueError("mru_history_s > 0 estimates from the compensated samples: it needs mru_band_rad_s > 0, "
-                             f"got {self.mru_band_rad_s!r}")
+        require_history("mru_history_s", self.mru_history_s, self.mru_band_rad_s)
         if self.preview_steps < 1 or self.order < 1:
             raise ValueError("preview_steps and order must be >= 1")
         if self.window_s < self.fit_s:

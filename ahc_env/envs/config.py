@@ -182,10 +182,7 @@ class AHCConfig:
         if window > 0 and not band > 0:
             raise ValueError("mru_gain_window_s > 0 corrects the compensated chain's gain: it needs "
                              f"mru_band_rad_s > 0 (the compensation), got mru_band_rad_s {mru_band_rad_s!r}")
-        history_s = require_history("mru_history_s", mru_history_s)
-        if history_s > 0 and not band > 0:
-            raise ValueError("mru_history_s > 0 estimates the heave from the compensated samples' history: it needs "
-                             f"mru_band_rad_s > 0 (the compensation), got mru_band_rad_s {mru_band_rad_s!r}")
+        history_s = require_history("mru_history_s", mru_history_s, band)
         return cls(
             sea_state=sea, heading_deg=heading, episode_s=episode, control_dt=control, sim_dt=sim,
             disturbance=disturbance_band, noise=noise_band,

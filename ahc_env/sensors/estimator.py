@@ -28,11 +28,16 @@ from ahc_env.sensors.compensation import require_setting
 ESTIMATED_COLUMNS = 2
 
 
-def require_history(name: str, value: object) -> float:
+def require_history(name: str, value: object, band_rad_s: float) -> float:
     """``value`` as a history length setting, s: finite and >= 0, 0 meaning no estimate (the
-    compensated samples as they are); ValueError naming ``name`` otherwise."""
-    return require_setting(name, value, "history length", "s",
-                           "0: the compensated samples as they are; 10 the -history controllers'")
+    compensated samples as they are); > 0 only beside a compensation (``band_rad_s`` > 0), whose
+    samples it reads. ValueError naming ``name`` otherwise."""
+    history_s = require_setting(name, value, "history length", "s",
+                                "0: the compensated samples as they are; 10 the -history controllers'")
+    if history_s > 0 and not band_rad_s > 0:
+        raise ValueError(f"{name} > 0 estimates the heave from the compensated samples' history: it needs "
+                         f"mru_band_rad_s > 0 (the compensation), got mru_band_rad_s {band_rad_s!r}")
+    return history_s
 
 
 def history_taps(history_s: float, control_dt: float) -> int:
