@@ -69,7 +69,7 @@ EST_SIZE = 6
 
 
 @numba.njit(cache=True)
-def causal_update(law, s, z, v, a, swash, pressure, speed, ym, odo, est,
+def causal_update(law, s, z, zp, v, a, swash, pressure, speed, ym, odo, est,
                   ar_coef, lags, ring, scratch, fc, work, kw, unit, xh, g, h, U, lam, active, qp_work,
                   n_fit, refit_every, u_limit, ff, kf_gain, K, Kf, Fx, Fr, r_w, J, G, Gt, h0, hx):
     """One control update of a causal controller (steps 1-3 of the module docstring); returns the
@@ -87,7 +87,7 @@ def causal_update(law, s, z, v, a, swash, pressure, speed, ym, odo, est,
     count = int(est[EST_COUNT])
     fitted = est[EST_FITTED] > 0.0
     # 1. predictor
-    ar_update_nb(ar_coef, lags, ring, count, z)
+    ar_update_nb(ar_coef, lags, ring, count, zp)
     count += 1
     if law != LAW_FF_PD:
         if count == n_fit or (fitted and refit_every > 0 and (count - n_fit) % refit_every == 0):
@@ -121,6 +121,9 @@ def causal_update(law, s, z, v, a, swash, pressure, speed, ym, odo, est,
         u = -(K[0] * xh[0] + K[1] * xh[1] + K[2] * xh[2] + K[3] * (xh[3] - s))
         for j in range(p):
             u -= kw[j] * lags[j]
+        if z != zp:  # the forecast of the predictor's samples, moved to the law's present heave
+            for j in range(Kf.shape[0]):
+                u -= Kf[j] * (z - zp)
     else:
         ar_forecast_nb(ar_coef, lags, fc, work)
         nc = J.shape[0]
@@ -131,7 +134,7 @@ def causal_update(law, s, z, v, a, swash, pressure, speed, ym, odo, est,
             for c in range(4):
                 acc += Fx[i, c] * xh[c]
             for j in range(n_p):
-                acc -= Fr[i, j] * (s - fc[j])
+                acc -= Fr[i, j] * (s - fc[j] - (z - zp))
             g[i] = acc
         g[0] -= r_w * u
         for i in range(m):
@@ -182,7 +185,9 @@ def causal_loop(law, steps_per, ref, setpoint, noise, dist, plant_coef, u_limit,
         if k % steps_per == 0:
             t0 = monotonic_ns()
             s = setpoint[k]
-            u = causal_update(law, s, -(ref[0, k] - s), -ref[1, k], -ref[2, k], x[0], x[1], x[2], x[3] + noise[k],
+            z = -(ref[0, k] - s)
+            zp = -(ref[3, k] - s) if ref.shape[0] > 3 else z
+            u = causal_update(law, s, z, zp, -ref[1, k], -ref[2, k], x[0], x[1], x[2], x[3] + noise[k],
                               odo, est, ar_coef, lags, ring, scratch, fc, work, kw, unit, xh, g, h, U, lam, active,
                               qp_work, n_fit, refit_every, u_limit, ff, kf_gain, K, Kf, Fx, Fr, r_w, J, G, Gt, h0, hx)
             solve_ns[k_ctl] = monotonic_ns() - t0
@@ -277,9 +282,11 @@ def compensated_measurement(inputs: LoopInputs, steps_per: int, band_rad_s: floa
     setpoint = inputs.setpoint[idx]
     heave = np.stack([setpoint - ref[0, idx], -ref[1, idx], -ref[2, idx]], axis=1)
     seen = compensate_heave(heave, sensor, steps_per * inputs.dt_s, band_rad_s, gain_window_s)
+    rows = []
     if history_s > 0:
+        rows = [setpoint - seen[:, 0]]  # the predictor's samples
         seen = estimate_from_history(seen, sensor, steps_per * inputs.dt_s, band_rad_s, gain_window_s, history_s)
-    held = np.stack([setpoint - seen[:, 0], -seen[:, 1], -seen[:, 2]])
+    held = np.stack([setpoint - seen[:, 0], -seen[:, 1], -seen[:, 2], *rows])
     return np.ascontiguousarray(np.repeat(held, steps_per, axis=1)[:, :ref.shape[1]])
 
 

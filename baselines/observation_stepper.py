@@ -40,17 +40,21 @@ from baselines.qp import qp_workspace_nb
 
 #: Observation components the stepper reads (the newest frame), in the order :func:`_step_rows` takes them.
 READS = ("rope_measured", "swash_angle", "pressure", "rope_speed", "net_heave", "net_heave_velocity",
-         "net_heave_acceleration", "setpoint", "rope_odometer")
+         "net_heave_acceleration", "setpoint", "rope_odometer", "payload_estimate")
 
 
 @numba.njit(cache=True)
-def _step_rows(law, obs, cols, v_full, est, ar_coef, lags, ring, scratch, fc, work, kw,
+def _step_rows(law, obs, cols, estimated, v_full, est, ar_coef, lags, ring, scratch, fc, work, kw,
                unit, xh, g, h, U, lam, active, qp_work, out,
                n_fit, refit_every, u_limit, ff, kf_gain, K, Kf, Fx, Fr, r_w, J, G, Gt, h0, hx):
     for i in range(obs.shape[0]):
         ym = float(obs[i, cols[0]])
         speed = float(obs[i, cols[3]]) * v_full
-        out[i] = causal_update(law, float(obs[i, cols[7]]), float(obs[i, cols[4]]), float(obs[i, cols[5]]),
+        zp = float(obs[i, cols[4]])
+        # with the history estimate, net_heave is the predictor's sample and the payload's
+        # estimate (heave + measured rope) holds the estimated heave
+        z = float(obs[i, cols[9]]) - ym if estimated else zp
+        out[i] = causal_update(law, float(obs[i, cols[7]]), z, zp, float(obs[i, cols[5]]),
                                float(obs[i, cols[6]]), float(obs[i, cols[1]]), float(obs[i, cols[2]]) * PRESSURE_SCALE_PA,
                                speed, ym, float(obs[i, cols[8]]), est[i], ar_coef[i], lags[i], ring[i], scratch[i], fc[i], work[i],
                                kw[i], unit[i], xh[i], g[i], h[i], U[i], lam[i], active[i], qp_work[i],
@@ -84,6 +88,7 @@ class CausalStepper:
             raise ValueError(f"n must be >= 1, got {n!r}")
         names = observation_names(config)
         self.cols = np.array([names.index(r) for r in READS], dtype=np.int64)
+        self.estimated = bool(config.mru_history_s > 0)
         self.law, self.n = law, int(n)
         self.command_scale = float(config.command_scale)
         self.v_full = float(controller.nominal.max_rope_speed_m_s)
@@ -109,7 +114,7 @@ class CausalStepper:
         obs = np.asarray(obs)
         if obs.ndim != 2 or obs.shape[0] != self.n or obs.shape[1] <= self.cols.max():
             raise ValueError(f"obs must have shape ({self.n}, {self.cols.max() + 1} or more), got {obs.shape}")
-        _step_rows(self.law.law, obs, self.cols, self.v_full, *self._buffers, self._out, *self._constants)
+        _step_rows(self.law.law, obs, self.cols, self.estimated, self.v_full, *self._buffers, self._out, *self._constants)
         return self._out.copy()
 
     def action(self, obs: np.ndarray) -> np.ndarray:

@@ -187,16 +187,20 @@ def test_compensating_controllers_score_higher_under_the_realistic_mru(mru_run):
     assert on > off.metrics["heave_compensation_pct"] + 2.0
 
 
-@pytest.mark.parametrize("name, extra", [("ff-pd", {}), ("ff-pd-history", {"mru_history_s": 10.0})])
-def test_stepped_from_the_compensated_observation_scores_as_the_compiled_loop(mru_run, name, extra):
+@pytest.mark.parametrize("name, extra, tol", [("ff-pd", {}, 1e-6), ("ff-pd-history", {"mru_history_s": 10.0}, 1e-6),
+                                             ("mpc-predict-6s-history", {"mru_history_s": 10.0}, 2e-3)])
+def test_stepped_from_the_compensated_observation_scores_as_the_compiled_loop(mru_run, name, extra, tol):
     """The env's compensation (and history estimate) and the compiled loop's are the same filter
     on the same samples: ff-pd stepped from ``mru_band_rad_s`` observations scores as ``ff-pd``
-    itself, and from ``mru_history_s`` observations as ``ff-pd-history``."""
+    itself, and from ``mru_history_s`` observations as ``ff-pd-history``; the MPC, whose
+    predictor reads the compensated samples and whose law the estimate, as
+    ``mpc-predict-6s-history`` (to the float32 the observation holds, which its QP amplifies
+    more than ff-pd's three terms)."""
     compiled = run_controller(resolve_policy(name), mru_run).metrics["heave_compensation_pct"]
     policy = as_policy(StepperPolicy(baselines.make(name), {"mru_band_rad_s": DEFAULT_BAND_RAD_S,
                                                              "mru_gain_window_s": DEFAULT_GAIN_WINDOW_S, **extra}))
     stepped = run_learned(policy, [mru_run])[0].metrics["heave_compensation_pct"]
-    assert stepped == pytest.approx(compiled, abs=1e-6)
+    assert stepped == pytest.approx(compiled, abs=tol)
 
 
 def test_follower_bound_is_the_sensor_error_and_bounds_the_causal_controllers(mru_run):
@@ -296,6 +300,65 @@ def test_a_law_on_the_history_estimate_beats_its_base_under_the_realistic_mru_an
     for scenario in ("mru-moderate", "swell"):
         assert scores[scenario, f"{base}-history"] > scores[scenario, base] + 0.05, (scenario, scores)
     assert scores["moderate", f"{base}-history"] == scores["moderate", base]
+
+
+def test_forecasts_are_made_from_the_compensated_samples_and_moved_to_the_estimate():
+    """The AR predictor fits the history estimate badly (its high-frequency part, which the
+    compensated samples lack): with ``mru_history_s`` the env's ``preview="predicted"`` is the
+    forecast of the compensated samples moved by the estimate's correction now, which is closer
+    to the true heave 1 s ahead than the forecast of the estimate itself (README "The samples'
+    history": 0.016 against 0.068 m). The observation's ``net_heave`` is the compensated sample,
+    the payload's estimate (heave + measured rope) holds the estimated heave."""
+    from ahc_env.envs.core import observation_names
+    from ahc_env.sensors.predictor import predicted_preview
+
+    kwargs = dict(sea_state="moderate", heading_deg=135.0, mru="realistic", mru_band_rad_s=DEFAULT_BAND_RAD_S,
+                  mru_gain_window_s=DEFAULT_GAIN_WINDOW_S, episode_s=400.0, preview="predicted", preview_steps=4,
+                  preview_dt=0.25, rope_travel_m=1e3)
+    plain = draw_episode(AHCConfig.from_kwargs(**kwargs), np.random.SeedSequence(5))
+    config = AHCConfig.from_kwargs(**kwargs, mru_history_s=10.0)
+    ep = draw_episode(config, np.random.SeedSequence(5))
+    np.testing.assert_array_equal(ep.forecast_heave, plain.mru[:, 0])
+    np.testing.assert_array_equal(plain.forecast_heave, plain.mru[:, 0])
+    assert np.max(np.abs(ep.mru[:, 0] - plain.mru[:, 0])) > 1e-3
+    np.testing.assert_allclose(ep.preview, plain.preview + (ep.mru[:, 0] - plain.mru[:, 0])[:, None], atol=1e-12)
+
+    t = np.arange(ep.mru.shape[0]) * 0.05
+    ahead = slice(1200, ep.mru.shape[0] - 20)  # after the warm-up, where the 1 s target lies in the record
+    truth = ep.net_heave.evaluate(t[ahead] + 1.0)
+    made_here = np.sqrt(np.mean((ep.preview[ahead, 3] - truth) ** 2))
+    of_estimate = np.sqrt(np.mean((predicted_preview(ep.mru[:, 0], 0.05, np.array([1.0]))[ahead, 0] - truth) ** 2))
+    assert made_here < 0.5 * of_estimate, (made_here, of_estimate)
+
+    core = AHCCore(config, 1)
+    core.load_episode(0, ep)
+    names = observation_names(config)
+    for k in range(3):
+        core.step(np.array([0.2]))
+        obs = core.obs[0].astype(float)
+        assert obs[names.index("net_heave")] == np.float32(ep.forecast_heave[k + 1])
+        z = obs[names.index("payload_estimate")] - obs[names.index("rope_measured")]
+        assert z == pytest.approx(ep.mru[k + 1, 0], abs=1e-6)
+
+
+def test_the_mpc_on_the_estimate_does_not_lose_where_its_forecast_of_the_estimate_failed():
+    """Two 100 s validation episodes of the realistic MRU (``ahc-train``'s, not the evaluation's)
+    on which ``mpc-predict-6s-history`` lost 15 and 22 points to ``mpc-predict-6s`` while its
+    predictor read the estimate (0.10.0): with the forecast made from the compensated samples
+    it is above its base on both."""
+    from ahc_env.metrics import score_window
+    from baselines.base import episode_loop_inputs
+    from eval.metrics import run_metrics
+    from train.train import VALIDATION_SEAS, validation_seed
+
+    config = AHCConfig.from_kwargs(episode_s=160.0, rope_travel_m=1e3, **VALIDATION_SEAS["mru"])
+    for i in (12, 14):
+        ep = draw_episode(config, validation_seed(i))
+        inputs = episode_loop_inputs(ep, config.sim_dt, config.episode_s, ep.setpoint)
+        pct = {name: run_metrics(baselines.make(name).run(inputs), ep.setpoint, score_window(100.0),
+                                 ep.winch.swash_limit, keep_plot=False)[0]["heave_compensation_pct"]
+               for name in ("mpc-predict-6s", "mpc-predict-6s-history")}
+        assert pct["mpc-predict-6s-history"] > pct["mpc-predict-6s"], (i, pct)
 
 
 @pytest.mark.parametrize("call, message", [

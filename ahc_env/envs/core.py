@@ -41,8 +41,9 @@ PRESSURE_SCALE_PA = 4e7
 #: Bound of every observation component that is not bounded by physics (m, m/s, m/s^2 or scaled).
 SIGNAL_BOUND = 50.0
 # Layout of AHCCore.signals[i, k]: heave as the motion sensor shows it (value, velocity,
-# acceleration), noise, setpoint, the true heave (the reward's and info's), preview.
-_NOISE, _SETPOINT, _TRUE_HEAVE, _PREVIEW = 3, 4, 5, 6
+# acceleration), noise, setpoint, the true heave (the reward's and info's), the heave forecasts
+# are made from (Episode.forecast_heave), preview.
+_NOISE, _SETPOINT, _TRUE_HEAVE, _FORECAST_HEAVE, _PREVIEW = 3, 4, 5, 6, 7
 #: The ``info`` of every step, in the order of ``AHCCore.out[i, 3:]``.
 INFO_KEYS = ("t", "z_winch", "rope", "payload", "u", "x_p", "reference")
 
@@ -74,7 +75,8 @@ class AHCCore:
     """State and episodes of ``n`` environments that share one :class:`AHCConfig`.
 
     Arrays are grouped so the compiled step takes few arguments (each costs dispatch time):
-    ``signals[k, i] = [z_winch, velocity, acceleration, encoder noise, setpoint, preview...]``
+    ``signals[k, i] = [z_winch, velocity, acceleration, encoder noise, setpoint, true heave,
+    forecast heave, preview...]``
     at control instant ``k`` (instant-major, so a step of synchronised envs reads one block); ``per_env[i] = [heave scale, full-swash rope speed]``;
     ``coef[i]`` the exact discretisation of env ``i``'s winch (``WinchDiscretization.coef``);
     ``out[i] = [reward, terminated, truncated, *info]`` (:data:`INFO_KEYS`), written by the
@@ -131,6 +133,7 @@ class AHCCore:
         self.signals[:, i, _NOISE] = ep.noise[:: self.config.n_sub]
         self.signals[:, i, _SETPOINT] = ep.setpoint[:: self.config.n_sub]
         self.signals[:, i, _TRUE_HEAVE] = true_heave(ep, self.config.control_dt)
+        self.signals[:, i, _FORECAST_HEAVE] = ep.forecast_heave
         self.signals[:, i, _PREVIEW:] = ep.preview
         self.disturbance[:, i] = ep.disturbance
         self.per_env[i] = (ep.heave_scale_m, ep.winch.max_rope_speed_m_s)
@@ -168,9 +171,11 @@ def _observe(i, x, k, u, odometer, signals, per_env, bounds, settings, obs, out)
     z = signals[kk, i, 0]
     setpoint = signals[kk, i, _SETPOINT]
     rope = x[i, 3] + signals[kk, i, _NOISE]
+    # net_heave is the sample forecasts are made from; the payload's columns take the heave's
+    # estimate (the same value but with mru_history_s > 0)
     values = (rope, x[i, 0], x[i, 1] / PRESSURE_SCALE_PA, x[i, 2] / per_env[i, 1],
-              z, signals[kk, i, 1], signals[kk, i, 2], z + rope, setpoint, z + rope - setpoint,
-              odometer[i], z + odometer[i] - setpoint)
+              signals[kk, i, _FORECAST_HEAVE], signals[kk, i, 1], signals[kk, i, 2], z + rope, setpoint,
+              z + rope - setpoint, odometer[i], z + odometer[i] - setpoint)
     m = N_MEASUREMENTS  # a module constant: numba compiles it in
     newest = (int(settings[5]) - 1) * m
     for j in range(newest):  # the older frames move back by one

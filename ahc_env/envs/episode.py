@@ -43,11 +43,20 @@ class Episode:
         and its exact derivatives; otherwise the sensor model's output (:attr:`mru_output`),
         with ``mru_band_rad_s > 0`` through the compensation of its heave filter (and its in-band
         gain with ``mru_gain_window_s > 0``)
-        (:func:`ahc_env.sensors.compensation.compensate_heave`, a causal filter on these samples).
+        (:func:`ahc_env.sensors.compensation.compensate_heave`, a causal filter on these samples),
+        and with ``mru_history_s > 0`` heave and rate estimated from their history
+        (:func:`estimate_from_history`).
     preview : ndarray, shape (n_steps + 1, preview_steps)
         ``z_winch`` at ``t + j preview_dt``, ``j = 1..preview_steps``, m: the true future, or with
         ``preview="predicted"`` the forecast of :func:`ahc_env.sensors.predictor.predicted_preview`
-        from the MRU samples at the control instants up to ``t``.
+        from the :attr:`forecast_heave` samples at the control instants up to ``t``, moved by
+        ``mru[:, 0] - forecast_heave`` now.
+    forecast_heave : ndarray, shape (n_steps + 1,)
+        The heave samples forecasts are made from, m: ``mru[:, 0]``, but with ``mru_history_s >
+        0`` the compensated samples before the history estimate. The AR predictor fits the
+        estimate badly (its forecast 0.5 s ahead is off by twice as much as that of the
+        compensated samples, 1 s ahead by four times; README "The samples' history"), so the
+        forecast is made from the compensated samples and moved to the estimate's present value.
     disturbance : ndarray, shape (n_steps, n_sub)
         Acceleration on the rope (m/s^2), held over each plant step.
     noise : ndarray, shape (n_steps * n_sub + 1,)
@@ -74,6 +83,11 @@ class Episode:
     setpoint: np.ndarray
     heave_scale_m: float
     mru_output: MRUOutput | None = None
+    forecast_heave: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.forecast_heave is None:
+            object.__setattr__(self, "forecast_heave", self.mru[:, 0])
 
 
 @lru_cache(maxsize=64)
@@ -105,14 +119,18 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence) -> Episode:
         mru = mru_output.at(t)
         if config.mru_band_rad_s > 0:  # the policy's own filter on the samples it is shown
             mru = compensate_heave(mru, sensor, config.control_dt, config.mru_band_rad_s, config.mru_gain_window_s)
-        if config.mru_history_s > 0:
-            mru = estimate_from_history(mru, sensor, config.control_dt, config.mru_band_rad_s,
-                                        config.mru_gain_window_s, config.mru_history_s)
+    forecast_heave = mru[:, 0]
+    estimated = not sensor.is_ideal and config.mru_history_s > 0
+    if estimated:
+        mru = estimate_from_history(mru, sensor, config.control_dt, config.mru_band_rad_s,
+                                    config.mru_gain_window_s, config.mru_history_s)
     lead = np.arange(1, config.preview_steps + 1) * config.preview_dt
     if not config.preview_steps:
         preview = np.zeros((t.size, 0))
     elif config.preview == "predicted":
-        preview = predicted_preview(mru[:, 0], config.control_dt, lead)
+        preview = predicted_preview(forecast_heave, config.control_dt, lead)
+        if estimated:
+            preview += (mru[:, 0] - forecast_heave)[:, None]
     else:
         preview = z.evaluate(t[:, None] + lead[None, :])
 
@@ -136,7 +154,7 @@ def draw_episode(config: AHCConfig, seed: np.random.SeedSequence) -> Episode:
     else:
         scale = _short_crested_scale(rao, sea, heading, spreading_s, config.crane)
     return Episode(sea, heading, winch, z, mru, preview, disturbance, noise, setpoint, max(scale, 1e-6),
-                   mru_output)
+                   mru_output, forecast_heave)
 
 
 @lru_cache(maxsize=4)
