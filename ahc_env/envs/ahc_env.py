@@ -64,11 +64,11 @@ class AHCEnv(gym.Env):
     | 4 | net_heave | m | motion reference unit (MRU) at the crane tip |
     | 5 | net_heave_velocity | m/s | MRU |
     | 6 | net_heave_acceleration | m/s^2 | MRU |
-    | 7 | payload_estimate | m | ``net_heave + rope_measured`` |
+    | 7 | payload_estimate | m | ``net_heave + rope_measured`` (the estimated heave's with ``mru_history_s``) |
     | 8 | setpoint | m | commanded payload offset (0 unless ``setpoint_step``) |
     | 9 | payload_error | m | ``payload_estimate - setpoint``, the tracking error as an input of its own |
     | 10 | rope_odometer | m | drum odometer: the rope speed integrated at the plant step since reset (no encoder noise) |
-    | 11 | payload_error_odometer | m | ``net_heave + rope_odometer - setpoint`` |
+    | 11 | payload_error_odometer | m | ``net_heave + rope_odometer - setpoint`` (as 7) |
     | 12.. | preview | m | ``z_winch`` at ``t + j preview_dt``, ``j = 1..preview_steps`` (motion predictor; off by default) |
 
     The odometer is what the causal controllers' rope-length Kalman filter predicts with
@@ -147,10 +147,14 @@ class AHCEnv(gym.Env):
     - ``mru_gain_window_s``: with ``mru_band_rad_s`` > 0, also divides them by the compensated
       chain's in-band gain at the heave's mean frequency over an exponential window of this
       length, s (0, default: not; 30 is the causal controllers' window). Part of an agent's interface.
-    - ``mru_history_s``: with ``mru_band_rad_s`` > 0, shows the heave and heave rate as a causal
-      linear estimate from the last ``mru_history_s`` s of their compensated samples, fitted on
+    - ``mru_history_s``: with ``mru_band_rad_s`` > 0, estimates the heave and heave rate causally
+      and linearly from the last ``mru_history_s`` s of their compensated samples, fitted on
       simulated draws of the unit (:mod:`ahc_env.sensors.estimator`, :mod:`ahc_env.envs.history`;
-      0, default: the compensated samples; 10 is `ff-pd-history`'s). Part of an agent's interface.
+      0, default: none; 10 is `ff-pd-history`'s). Observation 5 shows the estimated rate, 7, 9
+      and 11 (the payload's estimate and errors) the estimated heave; observation 4 stays the
+      compensated heave, which a ``preview="predicted"`` forecast is made from (and then moved
+      by the estimate's correction now): the AR predictor fits the estimate itself badly.
+      Part of an agent's interface.
     - ``obs_history``: frames of measurements in the observation (1: the current one only);
       memory for a feed-forward policy (filtering, rates), stacked inside the env so every
       framework and the leaderboard see the same input.
