@@ -9,7 +9,9 @@ the true plant: every model here is the controller's nominal one.
 One loop, one plant kernel (:func:`ahc_env.plant.step_inplace_nb`, 1 ms); every ``Ts`` the loop
 
 1. stores ``z(t_k)`` for the vessel-motion predictor (:mod:`ahc_env.sensors.predictor`): once
-   ``n_fit`` samples are in it fits the AR model, then refits every ``refit_every`` samples;
+   ``n_fit`` samples are in it fits the AR model, then refits every ``refit_every`` samples (with
+   the MRU history estimate, the predictor's sample is the compensated heave and its forecast is
+   moved by the estimate's correction now: :attr:`ahc_env.envs.episode.Episode.forecast_heave`);
 2. estimates the rope length: a Kalman filter whose prediction is the odometer (the measured
    rope speed integrated by the trapezoidal rule at every plant step, which no model error
    biases) and whose measurement is the noisy encoder (steady-state gain, current form); the
@@ -76,7 +78,8 @@ def causal_update(law, s, z, zp, v, a, swash, pressure, speed, ym, odo, est,
     command, clipped to ``u_limit``.
 
     What it reads is what the controller measures at this instant: the setpoint ``s``, the MRU's
-    net heave ``z`` with its velocity ``v`` and acceleration ``a``, the swash angle, the pressure
+    net heave ``z`` with its velocity ``v`` and acceleration ``a`` (and ``zp``, the heave sample
+    the predictor takes: ``z`` but under the history estimate), the swash angle, the pressure
     (Pa) and the rope speed (m/s), the encoder's rope length ``ym`` (m) and the odometer ``odo``
     (the rope speed integrated since the start, m). ``est`` (:data:`EST_SIZE`) and the predictor
     and QP buffers are its state, updated in place; the rest are the law's constants (see
@@ -157,6 +160,8 @@ def causal_loop(law, steps_per, ref, setpoint, noise, dist, plant_coef, u_limit,
                 command, swash, rope, solve_ns):
     """Run the loop (see the module docstring); returns the number of AR fits done.
 
+    ``ref``: the measured reference (3, n), or with a fourth row the reference of the heave the
+    predictor takes (:func:`compensated_measurement` under the history estimate).
     ``ar_coef`` (p,) and ``ring`` (window,) are the predictor's state; ``horizon`` the forecast
     length, steps of ``Ts``. ``h_s``: plant step, s; ``kf_gain``: the rope-length Kalman gain
     (current form). ``K`` (4,) and ``Kf`` (horizon,): LQ state and preview gains. ``Fx ... hx``:
@@ -272,8 +277,8 @@ def compensated_measurement(inputs: LoopInputs, steps_per: int, band_rad_s: floa
     with the fitted MRU's heave filter compensated (:func:`ahc_env.sensors.compensation.compensate_heave`
     on those samples, each held over its control period), and with ``history_s`` > 0 its heave
     and rate estimated from their last ``history_s`` s (as the env shows them:
-    :func:`ahc_env.envs.episode.estimate_from_history`); as it is for the ideal sensor or
-    ``band_rad_s`` 0."""
+    :func:`ahc_env.envs.episode.estimate_from_history`) and a fourth row holding the compensated
+    heave's reference, which the predictor takes; as it is for the ideal sensor or ``band_rad_s`` 0."""
     ref = inputs.measured_reference
     sensor = inputs.sensor
     if band_rad_s == 0 or sensor is None or sensor.filter_order == 0:

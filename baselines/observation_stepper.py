@@ -17,7 +17,9 @@ enter. The compensation of a real MRU's heave filter, which the
 compiled loop applies to its samples (``mru_band_rad_s``, ``mru_gain_window_s``), is the env's
 here: the stepper reads the heave as the observation shows it, so under a real MRU it is the
 compiled controller only when the env's two settings equal the controller's
-(``tests/test_mru_compensation.py``).
+(``tests/test_mru_compensation.py``). With the env's history estimate (``mru_history_s``) the
+law's heave is the estimate, which the payload's estimate holds (less the measured rope), and the
+predictor's the compensated sample in ``net_heave``, as in the compiled loop.
 :class:`StepperPolicy` wraps it as a ``predict`` policy, and tests score it against the compiled
 loop.
 """
