@@ -361,6 +361,38 @@ def test_the_mpc_on_the_estimate_does_not_lose_where_its_forecast_of_the_estimat
         assert pct["mpc-predict-6s-history"] > pct["mpc-predict-6s"], (i, pct)
 
 
+def test_history_weights_are_kept_on_disk_whole_and_fitted_again_when_not(tmp_path, monkeypatch):
+    """A second process reads the weights the first fitted (here: the in-process cache cleared),
+    bit for bit, without fitting; a file that is not whole weights is fitted again and rewritten;
+    other settings get another file, and ``AHC_GYM_CACHE=off`` keeps none."""
+    from ahc_env.envs import history
+
+    monkeypatch.setenv(history.CACHE_ENV, str(tmp_path))
+    real_fit, fits = history._fit, []
+    monkeypatch.setattr(history, "_fit", lambda *a: fits.append(a) or real_fit(*a))
+    args = (REALISTIC, 0.05, DEFAULT_BAND_RAD_S, DEFAULT_GAIN_WINDOW_S, 20)
+    history.history_weights.cache_clear()
+    try:
+        fitted = history.history_weights(*args)
+        path = history.weights_cache_file(*args)
+        assert path.parent == tmp_path and len(fits) == 1
+        np.testing.assert_array_equal(np.load(path), fitted)
+        history.history_weights.cache_clear()
+        np.testing.assert_array_equal(history.history_weights(*args), fitted)
+        assert len(fits) == 1
+        path.write_bytes(b"\x93NUMPY half a file")
+        history.history_weights.cache_clear()
+        np.testing.assert_array_equal(history.history_weights(*args), fitted)
+        assert len(fits) == 2
+        np.testing.assert_array_equal(np.load(path), fitted)
+        assert history.weights_cache_file(*args[:-1], 21) != path
+        assert not list(tmp_path.glob("*.tmp"))
+        monkeypatch.setenv(history.CACHE_ENV, "off")
+        assert history.weights_cache_file(*args) is None
+    finally:
+        history.history_weights.cache_clear()
+
+
 @pytest.mark.parametrize("call, message", [
     (lambda: AHCConfig.from_kwargs(mru="realistic", mru_band_rad_s=0.075, mru_history_s=-1.0),
      "mru_history_s must be a finite history length >= 0 s"),
