@@ -87,6 +87,9 @@ def causal_update(law, s, z, zp, v, a, swash, pressure, speed, ym, odo, est,
     """
     p = ar_coef.shape[0]
     u = est[EST_U]
+    # the forecast is of the predictor's samples; the law's present heave moves it (0 but under
+    # the history estimate)
+    offset = z - zp
     count = int(est[EST_COUNT])
     fitted = est[EST_FITTED] > 0.0
     # 1. predictor
@@ -124,9 +127,9 @@ def causal_update(law, s, z, zp, v, a, swash, pressure, speed, ym, odo, est,
         u = -(K[0] * xh[0] + K[1] * xh[1] + K[2] * xh[2] + K[3] * (xh[3] - s))
         for j in range(p):
             u -= kw[j] * lags[j]
-        if z != zp:  # the forecast of the predictor's samples, moved to the law's present heave
+        if offset != 0.0:
             for j in range(Kf.shape[0]):
-                u -= Kf[j] * (z - zp)
+                u -= Kf[j] * offset
     else:
         ar_forecast_nb(ar_coef, lags, fc, work)
         nc = J.shape[0]
@@ -137,7 +140,7 @@ def causal_update(law, s, z, zp, v, a, swash, pressure, speed, ym, odo, est,
             for c in range(4):
                 acc += Fx[i, c] * xh[c]
             for j in range(n_p):
-                acc -= Fr[i, j] * (s - fc[j] - (z - zp))
+                acc -= Fr[i, j] * (s - fc[j] - offset)
             g[i] = acc
         g[0] -= r_w * u
         for i in range(m):
