@@ -236,32 +236,34 @@ def test_symmetric_extractor_is_odd_with_biases(activation):
 PLAUSIBLE = {"rope_measured": 1.0, "swash_angle": 0.2, "pressure": 0.1, "rope_speed": 0.2, "net_heave": 1.0,
              "net_heave_velocity": 0.5, "net_heave_acceleration": 0.5, "payload_estimate": 1.0, "setpoint": 1.0,
              "payload_error": 1.0, "rope_odometer": 1.0, "payload_error_odometer": 1.0}
-#: The payload's error on the odometer, which a setpoint step moves by its size and the teacher's
-#: rope filter corrects on (the encoder's error enters it as a small, filtered term).
-CORRECTED = "payload_error_odometer"
-#: The inputs that enter that error one for one (``net_heave + rope_odometer - setpoint``) and
-#: that the teacher reads through it, with their sign there: a metre of any of them is a metre of
-#: payload error to the teacher, which it answers at full command.
-PAYLOAD_ERROR_TERMS = {CORRECTED: 1.0, "rope_odometer": 1.0, "setpoint": -1.0}
-#: What a setpoint step of +1 m moves in the observation: the setpoint, and both payload errors
-#: the other way (the payload has not moved yet).
-SETPOINT_STEP = {"setpoint": 1.0, "payload_error": -1.0, CORRECTED: -1.0}
+#: The inputs that enter the payload's error on the odometer one for one (``net_heave +
+#: rope_odometer - setpoint``), with their sign there: a lone metre of any of them must not move
+#: the action the wrong way (against the correction), and may move it by more than half its range.
+#: The error is derived from the other inputs, so a lone metre of it is off the observation's
+#: manifold: the teacher, which computes the error from its terms, answers it with 0.
+PAYLOAD_ERROR_TERMS = {"payload_error_odometer": 1.0, "rope_odometer": 1.0, "setpoint": -1.0}
+#: Payload errors as physics makes them, each a metre (every reading that moves with it moves
+#: together): a setpoint step of +1 m (the setpoint, and both errors the other way: the payload
+#: has not moved yet), and a rope a metre longer (both rope readings, the payload's estimate and
+#: both errors). The stepped teacher answers the second with 0.178 in one step at
+#: ``command_scale`` 20, through its rope filter.
+CONSISTENT_MOVES = {
+    "setpoint step": {"setpoint": 1.0, "payload_error": -1.0, "payload_error_odometer": -1.0},
+    "rope a metre longer": {"rope_measured": 1.0, "rope_odometer": 1.0, "payload_estimate": 1.0,
+                            "payload_error": 1.0, "payload_error_odometer": 1.0},
+}
 
 
 @pytest.mark.parametrize("name", sorted(shipped_agents()))
 def test_shipped_agents_respond_boundedly_to_each_input(name):
-    """Each input of the newest frame moved by a plausible amount moves the action by at most
-    half its range and its normalised value by at most the clip: no input can be a full-scale
-    kick. The payload's error on the odometer and the two inputs that enter it one for one (the
-    odometer, the setpoint: :data:`PAYLOAD_ERROR_TERMS`) are the exception: a metre of any of them
-    is a metre of payload error to the agent's teacher, which answers it at full command (the MPC's
-    command saturates; the ff-pd law's response is 0.71 at ``command_scale`` 5, 0.18 at 20), so
-    there the action must move the correcting way (against the error) every time, and for the
-    error itself by at least a quarter of its range: the agent answers the error rather than
-    ignoring the input. A 1 m setpoint step (the setpoint and both payload errors moved
-    together, as a step moves them) must move the action the correcting way by at least half of
-    what the ``ff-pd`` law answers it with (its payload-error gain over ``command_scale``). (At
-    most the range needs no check: ``predict`` clips.)"""
+    """Each input of the newest frame moved alone by a plausible amount moves the action by at
+    most half its range and its normalised value by at most the clip: no input can be a
+    full-scale kick. The payload error's terms (:data:`PAYLOAD_ERROR_TERMS`) are the exception:
+    there the action must move the correcting way every time. And each payload error as physics
+    makes it (:data:`CONSISTENT_MOVES`) must move the action the correcting way, every time, by
+    at least half of what the ``ff-pd`` law answers it with (its weights on the moved inputs): the
+    agent answers the error rather than ignoring it. (At most the range needs no check:
+    ``predict`` clips.)"""
     from train.warm_start import ff_pd_observation_weights
 
     agent = load_agent(name)
@@ -270,8 +272,13 @@ def test_shipped_agents_respond_boundedly_to_each_input(name):
     obs, _ = env.reset(seed=11)
     history = int(agent.env_kwargs.get("obs_history", 1))
     newest = (history - 1) * N_MEASUREMENTS
-    ff_pd_answer = -float(ff_pd_observation_weights(config)[newest + OBS_NAMES.index(CORRECTED)])
-    worst, wrong_way, weakest_step_answer = {}, [], np.inf
+    weights = ff_pd_observation_weights(config)
+    moves = {label: np.zeros_like(obs) for label in CONSISTENT_MOVES}
+    for label, move in CONSISTENT_MOVES.items():
+        for key, size in move.items():
+            moves[label][newest + OBS_NAMES.index(key)] = size
+    ff_pd_answer = {label: float(weights @ move) for label, move in moves.items()}  # the correcting way, signed
+    worst, wrong_way, weakest = {}, [], dict.fromkeys(moves, np.inf)  # weakest: the agent's answer over ff-pd's
     for k in range(400):
         action, _ = agent.predict(obs, deterministic=True)
         if k % 40 == 39:
@@ -284,19 +291,46 @@ def test_shipped_agents_respond_boundedly_to_each_input(name):
                     worst[key] = max(worst.get(key, 0.0), abs(delta))
                     if key in PAYLOAD_ERROR_TERMS and delta * sign * PAYLOAD_ERROR_TERMS[key] > 0:
                         wrong_way.append((k, key, sign, delta))
-            for sign in (1.0, -1.0):
-                stepped = obs.copy()
-                for key, size in SETPOINT_STEP.items():
-                    stepped[newest + OBS_NAMES.index(key)] += sign * size
-                changed, _ = agent.predict(stepped, deterministic=True)
-                weakest_step_answer = min(weakest_step_answer, sign * (float(changed[0]) - float(action[0])))
+            for label, move in moves.items():
+                for sign in (1.0, -1.0):
+                    changed, _ = agent.predict(obs + sign * move, deterministic=True)
+                    answer = sign * (float(changed[0]) - float(action[0])) / ff_pd_answer[label]
+                    weakest[label] = min(weakest[label], answer)
         obs, *_ = env.step(action)
     assert set(worst) == set(OBS_NAMES)
     assert max(v for key, v in worst.items() if key not in PAYLOAD_ERROR_TERMS) <= 1.0, worst
-    assert worst[CORRECTED] >= 0.5 and not wrong_way, (worst, wrong_way)
-    assert ff_pd_answer > 0.0 and weakest_step_answer >= 0.5 * ff_pd_answer, (weakest_step_answer, ff_pd_answer)
+    assert not wrong_way, wrong_way
+    assert min(abs(v) for v in ff_pd_answer.values()) > 0.1, ff_pd_answer
+    assert min(weakest.values()) >= 0.5, (weakest, ff_pd_answer)
     scales = observation_scales(config)[newest:newest + N_MEASUREMENTS]
     assert all(PLAUSIBLE[key] / scales[j] <= 10.0 for j, key in enumerate(OBS_NAMES))
+
+
+def test_the_teacher_answers_the_payload_error_from_its_terms():
+    """Why the consistent moves: the stepped teacher of the shipped agent reads the payload error
+    from its terms, so a lone metre of ``payload_error_odometer`` leaves its command as it was,
+    while a rope a metre longer moves it the correcting way."""
+    import copy
+
+    import baselines
+    from baselines.observation_stepper import CausalStepper
+
+    agent = load_agent("ppo")
+    config = AHCConfig.from_kwargs(**agent.env_kwargs)
+    env = AHCEnv(**{**agent.env_kwargs, "episode_s": 10.0})
+    obs, _ = env.reset(seed=11)
+    teacher = CausalStepper(baselines.make(agent.card["training"]["distill"]["teacher"]), config, 1)
+    for _ in range(100):
+        action = teacher.action(obs[None])
+        obs, *_ = env.step(action.astype(np.float32))
+    lone = obs.copy()
+    lone[OBS_NAMES.index("payload_error_odometer")] += 1.0
+    rope = obs.copy()
+    for key, size in CONSISTENT_MOVES["rope a metre longer"].items():
+        rope[OBS_NAMES.index(key)] += size
+    now, after_lone, after_rope = (float(copy.deepcopy(teacher).action(o[None])[0]) for o in (obs, lone, rope))
+    assert after_lone == now
+    assert now - after_rope > 0.1
 
 
 def test_nominal_winch_designs_the_warm_start():

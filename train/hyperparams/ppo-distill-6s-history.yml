@@ -1,13 +1,11 @@
-# Not shipped (0.11, three seeds): ppo-distill-6s.yml with the realistic MRU's heave and rate
-# estimated from the last 10 s of compensated samples (mru_history_s, README "Baselines"); the
-# teacher mpc-predict-6s, stepped from that observation, is then mpc-predict-6s-history. Under the
-# ideal sensor the env is ppo-distill-6s.yml's, bit for bit.
-# Seeds 0 / 1 / 2 (side by side, 27-28 minutes each with the boost): boosted validation means 90.45 / 90.49 / 90.37
-# (the shipped agent: 90.56), training draws 84.89 / 84.94 / 84.91 (84.57); over evaluation seeds
-# 0-9, composites 94.96 / 95.00 / 94.95 (the shipped agent 94.92, mpc-predict-6s-history 95.07).
-# Not shipped because a lone metre of payload error on the odometer moves its action by 0.21,
-# where tests/test_agent_inputs.py asks at least 0.5 (README "Trained agents").
-# ahc-train --algo ppo --config train/hyperparams/ppo-distill-6s-history.yml --seeds 0 --out runs/hist2-s0 --plot
+# The shipped agent since 0.11 (seed 1 in 0.11, the median seed 0 since 0.12): ppo-distill-6s.yml
+# with the realistic MRU's heave and rate estimated from the last 10 s of compensated samples
+# (mru_history_s, README "Baselines"); the teacher mpc-predict-6s, stepped from that observation,
+# is then mpc-predict-6s-history. Under the ideal sensor the env is ppo-distill-6s.yml's, bit for bit.
+# Seeds 0 / 1 / 2 (side by side, 27-28 minutes each with the boost): boosted validation means
+# 90.45 / 90.49 / 90.37, training draws 84.89 / 84.94 / 84.91; over evaluation seeds 0-9,
+# composites 94.96 / 95.00 / 94.95 (mpc-predict-6s-history 95.07; README "Trained agents").
+# ahc-train --algo ppo --config train/hyperparams/ppo-distill-6s-history.yml --seeds 0 --out runs/ppo --plot
 AHC-v0:
   n_envs: 16
   n_timesteps: !!float 5e5

@@ -1,4 +1,4 @@
-# The shipped agent since 0.10: ppo-distill.yml with the teacher mpc-predict-6s (mpc-predict
+# The 0.10 shipped agent (seed 2): ppo-distill.yml with the teacher mpc-predict-6s (mpc-predict
 # planning 6 s ahead, the strongest causal controller since 0.8) and the forecast over its 6 s
 # horizon (24 x 0.25 s), then the action boost (train/action_boost.py). Three seeds on 0.9's
 # stable predictor: best validation means 90.52 / 90.60 / 90.52, boosted 90.54 / 90.60 / 90.56;
