@@ -240,13 +240,14 @@ PLAUSIBLE = {"rope_measured": 1.0, "swash_angle": 0.2, "pressure": 0.1, "rope_sp
 #: rope_odometer - setpoint``), with their sign there: a lone metre of any of them must not move
 #: the action the wrong way (against the correction), and may move it by more than half its range.
 #: The error is derived from the other inputs, so a lone metre of it is off the observation's
-#: manifold: the teacher, which computes the error from its terms, answers it with 0.
+#: manifold: the teacher, which computes the error from its terms, answers it with 0 (the students
+#: read it, and once the forecast is fitted answer it at full command).
 PAYLOAD_ERROR_TERMS = {"payload_error_odometer": 1.0, "rope_odometer": 1.0, "setpoint": -1.0}
 #: Payload errors as physics makes them, each a metre (every reading that moves with it moves
 #: together): a setpoint step of +1 m (the setpoint, and both errors the other way: the payload
 #: has not moved yet), and a rope a metre longer (both rope readings, the payload's estimate and
-#: both errors). The stepped teacher answers the second with 0.178 in one step at
-#: ``command_scale`` 20, through its rope filter.
+#: both errors). The stepped teacher answers the second at or near full command once its predictor
+#: is fitted (0.69-1.0 of the action), and with its ``ff-pd`` fallback's 0.178 before.
 CONSISTENT_MOVES = {
     "setpoint step": {"setpoint": 1.0, "payload_error": -1.0, "payload_error_odometer": -1.0},
     "rope a metre longer": {"rope_measured": 1.0, "rope_odometer": 1.0, "payload_estimate": 1.0,
@@ -262,13 +263,14 @@ def test_shipped_agents_respond_boundedly_to_each_input(name):
     there the action must move the correcting way every time. And each payload error as physics
     makes it (:data:`CONSISTENT_MOVES`) must move the action the correcting way, every time, by
     at least half of what the ``ff-pd`` law answers it with (its weights on the moved inputs): the
-    agent answers the error rather than ignoring it. (At most the range needs no check:
-    ``predict`` clips.)"""
+    agent answers the error rather than ignoring it. Probed every 2 s over 80 s: the first 30 s,
+    before the forecast's first fit, and the operation the score reads after it. (At most the
+    range needs no check: ``predict`` clips.)"""
     from train.warm_start import ff_pd_observation_weights
 
     agent = load_agent(name)
     config = AHCConfig.from_kwargs(**agent.env_kwargs)
-    env = AHCEnv(**{**agent.env_kwargs, "episode_s": 30.0, "noise": "low"})
+    env = AHCEnv(**{**agent.env_kwargs, "episode_s": 90.0, "noise": "low"})
     obs, _ = env.reset(seed=11)
     history = int(agent.env_kwargs.get("obs_history", 1))
     newest = (history - 1) * N_MEASUREMENTS
@@ -279,7 +281,7 @@ def test_shipped_agents_respond_boundedly_to_each_input(name):
             moves[label][newest + OBS_NAMES.index(key)] = size
     ff_pd_answer = {label: float(weights @ move) for label, move in moves.items()}  # the correcting way, signed
     worst, wrong_way, weakest = {}, [], dict.fromkeys(moves, np.inf)  # weakest: the agent's answer over ff-pd's
-    for k in range(400):
+    for k in range(1600):
         action, _ = agent.predict(obs, deterministic=True)
         if k % 40 == 39:
             for j, key in enumerate(OBS_NAMES):
@@ -309,7 +311,8 @@ def test_shipped_agents_respond_boundedly_to_each_input(name):
 def test_the_teacher_answers_the_payload_error_from_its_terms():
     """Why the consistent moves: the stepped teacher of the shipped agent reads the payload error
     from its terms, so a lone metre of ``payload_error_odometer`` leaves its command as it was,
-    while a rope a metre longer moves it the correcting way."""
+    while a rope a metre longer moves it the correcting way by at least half the action (its MPC
+    acting: after the predictor's first fit at 30 s)."""
     import copy
 
     import baselines
@@ -317,10 +320,10 @@ def test_the_teacher_answers_the_payload_error_from_its_terms():
 
     agent = load_agent("ppo")
     config = AHCConfig.from_kwargs(**agent.env_kwargs)
-    env = AHCEnv(**{**agent.env_kwargs, "episode_s": 10.0})
+    env = AHCEnv(**{**agent.env_kwargs, "episode_s": 60.0})
     obs, _ = env.reset(seed=11)
     teacher = CausalStepper(baselines.make(agent.card["training"]["distill"]["teacher"]), config, 1)
-    for _ in range(100):
+    for _ in range(800):
         action = teacher.action(obs[None])
         obs, *_ = env.step(action.astype(np.float32))
     lone = obs.copy()
@@ -330,7 +333,7 @@ def test_the_teacher_answers_the_payload_error_from_its_terms():
         rope[OBS_NAMES.index(key)] += size
     now, after_lone, after_rope = (float(copy.deepcopy(teacher).action(o[None])[0]) for o in (obs, lone, rope))
     assert after_lone == now
-    assert now - after_rope > 0.1
+    assert now - after_rope > 0.5
 
 
 def test_nominal_winch_designs_the_warm_start():
