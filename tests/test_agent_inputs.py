@@ -326,11 +326,12 @@ def test_the_teacher_answers_the_payload_error_from_its_terms():
     for _ in range(800):
         action = teacher.action(obs[None])
         obs, *_ = env.step(action.astype(np.float32))
+    names = observation_names(config)  # the newest frame's, as the stepper reads them
     lone = obs.copy()
-    lone[OBS_NAMES.index("payload_error_odometer")] += 1.0
+    lone[names.index("payload_error_odometer")] += 1.0
     rope = obs.copy()
     for key, size in CONSISTENT_MOVES["rope a metre longer"].items():
-        rope[OBS_NAMES.index(key)] += size
+        rope[names.index(key)] += size
     now, after_lone, after_rope = (float(copy.deepcopy(teacher).action(o[None])[0]) for o in (obs, lone, rope))
     assert after_lone == now
     assert now - after_rope > 0.5
