@@ -255,6 +255,15 @@ CONSISTENT_MOVES = {
 }
 
 
+def newest_frame_move(config: AHCConfig, move: dict[str, float]) -> np.ndarray:
+    """The observation-sized vector that moves the newest frame's inputs by ``move`` (name: size)."""
+    names = observation_names(config)  # the newest frame's names carry no "@t-k"
+    out = np.zeros(len(names), dtype=np.float32)
+    for key, size in move.items():
+        out[names.index(key)] = size
+    return out
+
+
 @pytest.mark.parametrize("name", sorted(shipped_agents()))
 def test_shipped_agents_respond_boundedly_to_each_input(name):
     """Each input of the newest frame moved alone by a plausible amount moves the action by at
@@ -275,10 +284,7 @@ def test_shipped_agents_respond_boundedly_to_each_input(name):
     history = int(agent.env_kwargs.get("obs_history", 1))
     newest = (history - 1) * N_MEASUREMENTS
     weights = ff_pd_observation_weights(config)
-    moves = {label: np.zeros_like(obs) for label in CONSISTENT_MOVES}
-    for label, move in CONSISTENT_MOVES.items():
-        for key, size in move.items():
-            moves[label][newest + OBS_NAMES.index(key)] = size
+    moves = {label: newest_frame_move(config, move) for label, move in CONSISTENT_MOVES.items()}
     ff_pd_answer = {label: float(weights @ move) for label, move in moves.items()}  # the correcting way, signed
     worst, wrong_way, weakest = {}, [], dict.fromkeys(moves, np.inf)  # weakest: the agent's answer over ff-pd's
     for k in range(1600):
@@ -326,12 +332,8 @@ def test_the_teacher_answers_the_payload_error_from_its_terms():
     for _ in range(800):
         action = teacher.action(obs[None])
         obs, *_ = env.step(action.astype(np.float32))
-    names = observation_names(config)  # the newest frame's, as the stepper reads them
-    lone = obs.copy()
-    lone[names.index("payload_error_odometer")] += 1.0
-    rope = obs.copy()
-    for key, size in CONSISTENT_MOVES["rope a metre longer"].items():
-        rope[names.index(key)] += size
+    lone = obs + newest_frame_move(config, {"payload_error_odometer": 1.0})
+    rope = obs + newest_frame_move(config, CONSISTENT_MOVES["rope a metre longer"])
     now, after_lone, after_rope = (float(copy.deepcopy(teacher).action(o[None])[0]) for o in (obs, lone, rope))
     assert after_lone == now
     assert now - after_rope > 0.5
