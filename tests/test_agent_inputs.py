@@ -111,7 +111,7 @@ def test_randomised_sensing_refuses_bad_choices(bad, match):
 def test_ahc_train_section_is_checked():
     assert parse_ahc_section(None, "f") == {"obs_scaling": None, "warm_start": None, "odd_policy": None,
                                             "critic_warmup": None, "residual": None, "distill": None,
-                                            "action_boost": None}
+                                            "action_boost": None, "pathwise": None}
     assert parse_ahc_section({"critic_warmup": 10}, "f")["critic_warmup"] == 10
     for bad, match in (({"warm_start": "lqg"}, "warm_start must be one of"), ({"x": 1}, "unknown key 'x'"),
                        ({"critic_warmup": -1}, "critic_warmup must be a whole number"),

@@ -63,6 +63,11 @@ AHC_TRAIN_KEYS = {
     # large actions is chosen on draws of the training mix (train/action_boost.py, BoostSearch's
     # fields), for the last model and the best checkpoint alike.
     "action_boost": dict,
+    # {iterations, learning_rate, ...}: last, the actor (boost included) is stepped along the
+    # gradient of the compensation metric through the nominal winch, on rollouts of the training
+    # mix, and its best validation kept (train/pathwise.py, PathwiseConfig's fields); on the best
+    # checkpoint only.
+    "pathwise": dict,
 }
 #: Arguments of the algorithm that ahc-train sets itself.
 RESERVED = ("env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_model")
@@ -226,6 +231,10 @@ def parse_ahc_section(section: Any, source: str) -> dict[str, Any]:
             from train.action_boost import check_action_boost
 
             value = check_action_boost(value, f"{source}: {AHC_TRAIN_SECTION}.{key}")
+        elif key == "pathwise":
+            from train.pathwise import check_pathwise
+
+            value = check_pathwise(value, f"{source}: {AHC_TRAIN_SECTION}.{key}")
         elif value not in AHC_TRAIN_KEYS[key]:
             raise ValueError(f"{source}: {AHC_TRAIN_SECTION}.{key} must be one of {list(AHC_TRAIN_KEYS[key])}, "
                              f"got {value!r}")
@@ -290,6 +299,11 @@ def parse_entry(algo: str, entry: dict[str, Any], source: str, ahc: dict[str, An
                                     or cfg.policy != "MlpPolicy"):
         raise ValueError(f"{source}: {AHC_TRAIN_SECTION}.action_boost boosts a PPO MlpPolicy's own action on raw "
                          "observations: it needs algo ppo and cannot be combined with residual or normalize")
+    if cfg.ahc["pathwise"] and (algo != "ppo" or cfg.normalize or cfg.ahc["residual"] or cfg.policy != "MlpPolicy"
+                                or cfg.ahc["obs_scaling"] != "physical"):
+        raise ValueError(f"{source}: {AHC_TRAIN_SECTION}.pathwise differentiates a PPO MlpPolicy's own action on raw "
+                         "observations: it needs algo ppo and obs_scaling physical, and cannot be combined with "
+                         "residual or normalize")
     env_kwargs = entry.get("env_kwargs") or {}
     if not isinstance(env_kwargs, dict):
         raise ValueError(f"{source}: env_kwargs must be a mapping, got {env_kwargs!r}")

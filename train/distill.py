@@ -111,6 +111,13 @@ def actor_mean(policy: Any, obs: th.Tensor) -> th.Tensor:
     return policy.action_net(policy.mlp_extractor.forward_actor(features))[:, 0]
 
 
+def actor_parameters(policy: Any) -> list[th.nn.Parameter]:
+    """The trainable parameters of an SB3 ``ActorCriticPolicy``'s actor: its features extractor,
+    the actor's MLP and the action head (the value net and ``log_std`` excluded)."""
+    return [p for m in (policy.pi_features_extractor, policy.mlp_extractor.policy_net, policy.action_net)
+            for p in m.parameters() if p.requires_grad]
+
+
 def episode_weights(groups: np.ndarray, labels: np.ndarray, exponent: float, floor: float) -> np.ndarray:
     """Weight of each label: ``1 / max(rms, floor) ** exponent``, ``rms`` that of the labels of
     its episode (``groups``: one id per episode), normalised to mean 1."""
@@ -138,8 +145,7 @@ def distill(model: Any, env: Any, env_config: Any, spec: dict[str, Any], seed: i
     c = DistillConfig(**spec)
     n = env.num_envs
     teacher = CausalStepper(baselines.make(c.teacher), env_config, n)
-    params = [p for m in (policy.pi_features_extractor, policy.mlp_extractor.policy_net, policy.action_net)
-              for p in m.parameters() if p.requires_grad]
+    params = actor_parameters(policy)
     opt = th.optim.Adam(params, lr=c.learning_rate)
     rng = np.random.default_rng(seed)
     gen = th.Generator().manual_seed(int(seed))
@@ -195,4 +201,4 @@ def distill(model: Any, env: Any, env_config: Any, spec: dict[str, Any], seed: i
             "wall_s": round(time.perf_counter() - t_start, 1), "final_weighted_mse": history[-1]["weighted_mse"]}
 
 
-__all__ = ["DistillConfig", "actor_mean", "check_distill", "distill", "episode_weights"]
+__all__ = ["DistillConfig", "actor_mean", "actor_parameters", "check_distill", "distill", "episode_weights"]

@@ -442,6 +442,15 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
     path = save_agent(model, env, out / f"{name}.zip", algo, cfg.env_kwargs, training)
     if cfg.ahc["action_boost"]:
         boost_after_training(cfg, [path, out / f"{name}_best.zip"], eval_seeds, eval_scored_s, verbose)
+    if cfg.ahc["pathwise"] and (out / f"{name}_best.zip").exists():
+        from train.pathwise import pathwise_saved_agent
+
+        found = pathwise_saved_agent(out / f"{name}_best.zip", cfg.ahc["pathwise"], seed=seed, eval_seeds=eval_seeds,
+                                     eval_scored_s=eval_scored_s, verbose=verbose)
+        if verbose:
+            print(f"[pathwise] {name}_best.zip: iteration {found['iteration']} kept, validation mean "
+                  f"{found['table'][0][1]:.3f} -> {np.mean(list(found['validation'].values())):.3f} % "
+                  f"({found['wall_s']:.0f} s)", flush=True)
     env.close()
     if verbose:
         print(f"saved {path} ({model.num_timesteps} steps, {wall:.0f} s); best model {out / (name + '_best.zip')}")

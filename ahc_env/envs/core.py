@@ -71,6 +71,35 @@ def observation_names(config: AHCConfig) -> tuple[str, ...]:
     return tuple(frames) + tuple(f"preview_{j + 1}" for j in range(config.preview_steps))
 
 
+def measurement_state_jacobian(max_rope_speed_m_s: float) -> np.ndarray:
+    """How one frame of measurements moves with the winch's state, ``d frame / d x``.
+
+    Parameters
+    ----------
+    max_rope_speed_m_s : float
+        The episode's full-swash rope speed, m/s (``Episode.winch.max_rope_speed_m_s``), the
+        ``rope_speed`` input's unit.
+
+    Returns
+    -------
+    ndarray, shape (N_MEASUREMENTS, 4)
+        Rows in :data:`OBS_NAMES` order, columns the plant state ``[x_p, dp, zw_dot, zw]``
+        (:mod:`ahc_env.plant`). The frame is affine in that state (``_observe``): the encoder,
+        the payload's two estimates and their errors move with the rope ``zw`` (the odometer with
+        its integral at the plant step, which is ``zw`` to the trapezoid's error), the swash,
+        pressure and rope speed are the state over their units, and the rest (the heave as the
+        motion sensor shows it, the setpoint) is the sea's and the operator's. The clip to the
+        observation's bounds is left out.
+    """
+    jac = np.zeros((N_MEASUREMENTS, 4))
+    for name in ("rope_measured", "payload_estimate", "payload_error", "rope_odometer", "payload_error_odometer"):
+        jac[OBS_NAMES.index(name), 3] = 1.0
+    jac[OBS_NAMES.index("swash_angle"), 0] = 1.0
+    jac[OBS_NAMES.index("pressure"), 1] = 1.0 / PRESSURE_SCALE_PA
+    jac[OBS_NAMES.index("rope_speed"), 2] = 1.0 / float(max_rope_speed_m_s)
+    return jac
+
+
 class AHCCore:
     """State and episodes of ``n`` environments that share one :class:`AHCConfig`.
 

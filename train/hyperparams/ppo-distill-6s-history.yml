@@ -60,3 +60,7 @@ ahc-train:
   # scores best on 128 draws of this mix (train/action_boost.py), for the last model and the best
   # checkpoint alike: the student's reversals of the swash plate are smaller than its teacher's.
   action_boost: {above: [0.05, 0.1], boost: [0.5, 1.0, 1.5, 2.0], episodes: 128, scored_s: 200.0}
+  # Last, on the best checkpoint: 100 Adam steps along the gradient of the compensation metric
+  # itself, through the nominal winch along rollouts of 16 draws of this mix, the boost included;
+  # the best of its 11 validations is kept (train/pathwise.py::PathwiseConfig has every setting).
+  pathwise: {iterations: 100, learning_rate: 3.0e-5}

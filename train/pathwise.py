@@ -1,0 +1,375 @@
+"""The outcome's gradient: the compensation metric differentiated along the env's own trajectories.
+
+Why. The distilled student rounds its teacher's stop-to-stop reversals down (README "Why the
+beam sea stays behind"); reweighted or reshaped imitation losses did not give them back, PPO's
+gradient is noise at this level, and the action boost (:mod:`train.action_boost`) gives back
+what two numbers can. This stage improves the actor on what the leaderboard scores, the payload's
+motion, with a gradient that has little noise: the pathwise (reparameterised) derivative of the
+closed loop's outcome, through the nominal winch.
+
+How. Each iteration rolls the deterministic actor out as it acts when deployed (the boost
+included), on ``n_envs`` draws of the config's own training mix, in the env as it is (the exact
+plant, its end stops, the sensors, the forecast). Along each trajectory a tangent ``dx`` carries
+how a change of the actor would move the winch's state, propagated by the nominal winch's
+control-period transition (:func:`ahc_env.plant.discretize`: free, or with the swash held on a
+stop, and projected onto the stop where the period ends on it) and read back into the next
+observation by :func:`ahc_env.envs.core.measurement_state_jacobian`; the sea, the motion sensor,
+the encoder's noise and the forecast do not depend on the commands. The tangent is zero in value
+and carries the gradient only::
+
+    o_k = obs_k + J dx_k,   a_k = clip(actor(o_k), -1, 1),
+    dx_k+1 = Phi_k dx_k + Gamma_k command_scale (a_k - stopgrad(a_k)),
+
+so the forward pass is the env's trajectory exactly and the backward pass is the linearised
+closed loop along it (the end stops' switching instants are held where the env put them). The
+loss is ``sum over draws of rms(e) / rms(z)`` over the scored part of each draw (``e`` the true
+payload error, ``z`` the true heave): its gradient is minus that of the mean heave compensation,
+each draw weighted as the composite weights a scenario. The tangent runs from each episode's
+start, so no command's effect is cut off. Adam steps the actor; every
+``validate_every`` iterations the actor is scored on ``ahc-train``'s validation conditions and the
+best is kept, as ``ahc-train`` keeps its best checkpoint.
+
+The draws come from a seed space of their own (:data:`PATHWISE_ENTROPY`), disjoint from the
+validation, selection and evaluation seeds. The stage needs a PPO agent whose policy normalises
+its own observations (``obs_scaling: physical``) and one frame of observation (``obs_history``
+1). In a config's ``ahc-train`` section (``train/hyperparams/ppo-distill-6s-history.yml``)::
+
+    pathwise: {iterations: 100, learning_rate: 1.0e-5}
+
+``ahc-train`` then runs it on the best checkpoint, after the action boost. On an agent already
+trained::
+
+    python -m train.pathwise runs/ppo/ppo-s0_best.zip --out runs/ppo/ppo-s0_pathwise.zip
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch as th
+
+#: Entropy of the rollouts' draws (sub-env ``i`` of training seed ``s`` is first reset with
+#: ``SeedSequence(PATHWISE_ENTROPY, spawn_key=(s,)).generate_state(n_envs)[i]``).
+PATHWISE_ENTROPY = 0x9A7F
+
+
+@dataclass(frozen=True)
+class PathwiseConfig:
+    """One run of the stage (a config's ``pathwise`` mapping).
+
+    Attributes
+    ----------
+    iterations : int
+        Gradient steps, each on a fresh rollout.
+    n_envs : int
+        Draws of the training mix per rollout (each one whole episode).
+    learning_rate : float
+        Adam's step size.
+    scored_from_s : float
+        Each draw's samples before this time are left out of the loss, s (the forecast's first
+        fit comes at 30 s; before it the policy runs on its warm-up).
+    validate_every : int
+        Iterations between validations (the start is validated too).
+    """
+
+    iterations: int = 100
+    n_envs: int = 16
+    learning_rate: float = 1e-5
+    scored_from_s: float = 30.0
+    validate_every: int = 10
+
+
+def check_pathwise(value: Any, who: str) -> dict[str, Any]:
+    """``value`` (a config's ``pathwise`` mapping) checked, as a plain dict of every field;
+    ValueError naming the bad key or value."""
+    from train.config import real_in, whole_number
+
+    fields = PathwiseConfig.__dataclass_fields__
+    if not isinstance(value, dict):
+        raise ValueError(f"{who} must be a mapping of {list(fields)}, got {value!r}")
+    unknown = [k for k in value if k not in fields]
+    if unknown:
+        raise ValueError(f"{who} got unknown key {unknown[0]!r}; allowed: {list(fields)}")
+    out = {**asdict(PathwiseConfig()), **value}
+    for key, low in (("iterations", 1), ("n_envs", 1), ("validate_every", 1)):
+        out[key] = whole_number(f"{who}.{key}", out[key], low)
+    out["learning_rate"] = real_in(f"{who}.learning_rate", out["learning_rate"], 0.0, 1.0, "(]")
+    out["scored_from_s"] = real_in(f"{who}.scored_from_s", out["scored_from_s"], 0.0, 1e5, "[)")
+    return out
+
+
+def deterministic_action(policy: Any, obs: th.Tensor) -> th.Tensor:
+    """The action an SB3 ``ActorCriticPolicy`` takes deterministically (its Gaussian's mean,
+    through the action boost of a :class:`~train.policies.BoostedActorCriticPolicy`, before the
+    env's clip) for raw observations ``obs`` (n, obs size), shape (n,); differentiable."""
+    return policy.get_distribution(obs.float()).distribution.mean[:, 0]
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """What one rollout gives the gradient (``k`` the control period, ``i`` the draw).
+
+    Attributes
+    ----------
+    obs : ndarray, (steps, n, obs size)
+        The observation each action was taken on.
+    modes : ndarray of int, (steps, n)
+        The swash over period ``k``: 0 free, 1 reached a stop, 2 held on one.
+    error_m : ndarray, (steps, n)
+        True payload error (payload - setpoint) at the end of period ``k``, m.
+    heave_m : ndarray, (steps, n)
+        True net heave at the winch at the same instants, m.
+    rope_speed_m_s : ndarray, (n,)
+        Each draw's full-swash rope speed (the ``rope_speed`` input's unit), m/s.
+    """
+
+    obs: np.ndarray
+    modes: np.ndarray
+    error_m: np.ndarray
+    heave_m: np.ndarray
+    rope_speed_m_s: np.ndarray
+
+
+def roll_out(policy: Any, env: Any, swash_index: int, swash_limit: float) -> Rollout:
+    """One whole episode of every sub-env of ``env`` (an :class:`~ahc_env.envs.vector.AHCVectorEnv`,
+    just reset) under ``policy``'s deterministic action."""
+    core = env.core
+    steps, n = core.config.n_steps, core.n
+    obs_all = np.empty((steps, n, core.obs.shape[1]), dtype=np.float32)
+    modes = np.empty((steps, n), dtype=np.int64)
+    error, heave = np.empty((steps, n)), np.empty((steps, n))
+    obs = core.obs.copy()
+    for k in range(steps):
+        with th.no_grad():
+            action = np.clip(deterministic_action(policy, th.as_tensor(obs)).numpy().astype(np.float64), -1.0, 1.0)
+        obs_all[k] = obs
+        started = np.abs(obs[:, swash_index]) >= swash_limit
+        core.step(action)
+        info = core.info_arrays()
+        error[k] = info["payload"] - info["reference"] - info["z_winch"]  # reference = setpoint - heave
+        heave[k] = info["z_winch"]
+        obs = core.obs.copy()
+        modes[k] = (np.abs(obs[:, swash_index]) >= swash_limit) * (1 + started)
+    return Rollout(obs_all, modes, error, heave, core.per_env[:, 1].copy())
+
+
+def outcome_loss(policy: Any, rollout: Rollout, first: int, phi: np.ndarray, gamma: np.ndarray,
+                 command_scale: float, newest: int) -> tuple[th.Tensor, np.ndarray]:
+    """A loss whose gradient in the actor's parameters is that of the draws' summed ``rms(e) /
+    rms(z)`` (minus their summed heave compensation / 100) over ``rollout``'s periods from
+    ``first`` on, and each draw's compensation there, %.
+
+    Parameters
+    ----------
+    policy : SB3 ActorCriticPolicy
+        The actor that made ``rollout``.
+    rollout : Rollout
+    first : int
+        The first scored control period.
+    phi, gamma : ndarray, (2, 4, 4) and (2, 4)
+        The nominal winch's transition and command input over one control period, free and
+        with the swash held on a stop.
+    command_scale : float
+        ``u_p`` per unit action.
+    newest : int
+        Index of the newest frame's first measurement in the observation.
+
+    Notes
+    -----
+    The linearised closed loop along the rollout, ``dx_k+1 = P_k (Phi_k dx_k + Gamma_k s da_k)``
+    with ``da_k = m_k (K_k J dx_k + dtheta-part)`` (``P_k`` the projection onto a stop the period
+    ends on, ``m_k`` 0 where the action was clipped, ``K_k`` the actor's gradient in its
+    observation, ``J`` :func:`~ahc_env.envs.core.measurement_state_jacobian`), is differentiated
+    by its adjoint, backwards in time from the episode's end, so every command's effect on the
+    scored periods is counted: ``mu_k = s m_k Gamma_k' P_k lam_k+1`` is the loss's derivative in
+    action ``k``, ``lam_k = c_k + Phi_k' P_k lam_k+1 + J' K_k' mu_k``, and the returned loss is
+    ``sum mu_k a_k(theta)`` with ``mu`` held fixed. It equals running the tangent forward through
+    the actor at every step (tested against finite differences of the env's score), in two batched
+    passes of the actor instead of one per control period.
+    """
+    from ahc_env.envs.core import N_MEASUREMENTS, measurement_state_jacobian
+
+    steps, n, size = rollout.obs.shape
+    e, z = rollout.error_m[first:], rollout.heave_m[first:]
+    rms_e = np.sqrt(np.mean(e ** 2, axis=0))
+    rms_z = np.sqrt(np.mean(z ** 2, axis=0))
+    pct = 100.0 * (1.0 - rms_e / rms_z)
+    # d(rms_e / rms_z) = sum_k e_k de_k / (rms_e rms_z K)
+    weight = 1.0 / (np.maximum(rms_e, 1e-12) * rms_z * e.shape[0])
+    obs = th.as_tensor(rollout.obs.reshape(steps * n, size)).requires_grad_(True)
+    action = deterministic_action(policy, obs)
+    (k_obs,) = th.autograd.grad(action.sum(), obs, retain_graph=True)  # each row its own action's gradient
+    jac = np.zeros((n, size, 4))
+    for i in range(n):
+        jac[i, newest:newest + N_MEASUREMENTS] = measurement_state_jacobian(rollout.rope_speed_m_s[i])
+    k_state = np.einsum("kid,idj->kij", k_obs.numpy().reshape(steps, n, size).astype(np.float64), jac)
+    unclipped = (np.abs(action.detach().numpy()) < 1.0).reshape(steps, n)
+    held = (rollout.modes == 2).astype(np.int64)
+    keep = np.where((rollout.modes > 0)[..., None], [0.0, 1.0, 1.0, 1.0], 1.0)  # P_k's diagonal
+    mu = np.zeros((steps, n))
+    lam = np.zeros((n, 4))  # dL/d dx_k+1
+    for k in range(steps - 1, -1, -1):
+        if k >= first:
+            lam[:, 3] += weight * rollout.error_m[k]  # the error at the end of period k
+        projected = keep[k] * lam
+        mu[k] = command_scale * unclipped[k] * np.einsum("ij,ij->i", gamma[held[k]], projected)
+        lam = np.einsum("ijk,ij->ik", phi[held[k]], projected) + k_state[k] * mu[k][:, None]  # Phi' P lam + J'K' mu
+    loss = (th.as_tensor(mu.reshape(-1), dtype=action.dtype) * action).sum()
+    return loss, pct
+
+
+def pathwise(model: Any, env_kwargs: dict[str, Any], spec: dict[str, Any], seed: int,
+             validate: Callable[[Any], dict[str, float]],
+             on_iteration: Callable[[int, dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Run the stage on ``model`` (an SB3 PPO whose policy normalises its own observations) on
+    draws of ``env_kwargs``'s training mix; ``model`` is left with the best validated actor.
+
+    ``validate(model)`` scores the actor (``{condition: %}``; the mean decides). Returns what the
+    card records: the settings, each validation's mean (``table``: ``[iteration, mean %,
+    the rollouts' mean compensation since the last validation, %]``), the chosen iteration, its validation and the
+    wall time, s. Same seed, same result: the rollouts' draws are seeded from ``seed``
+    (:data:`PATHWISE_ENTROPY`), and nothing else is random.
+    """
+    from ahc_env.envs.config import AHCConfig
+    from ahc_env.envs.core import N_MEASUREMENTS, observation_names
+    from ahc_env.envs.vector import AHCVectorEnv
+    from ahc_env.plant import discretize
+    from ahc_env.plant.kernel import MODE_SWASH_STOPPED
+    from train.distill import actor_parameters
+
+    c = PathwiseConfig(**spec)
+    config = AHCConfig.from_kwargs(**env_kwargs)
+    if config.obs_history != 1:
+        raise ValueError(f"pathwise needs one frame of observation (obs_history 1), got {config.obs_history}")
+    disc = discretize(config.winch, config.control_dt)
+    modes = (0, MODE_SWASH_STOPPED)
+    phi = np.stack([disc.phi[m] for m in modes])
+    gamma = np.stack([disc.gam[m, :, 0] for m in modes])
+    swash_index = observation_names(config).index("swash_angle")
+    first = int(round(c.scored_from_s / config.control_dt))
+    if first >= config.n_steps:
+        raise ValueError(f"pathwise: scored_from_s {c.scored_from_s} leaves nothing of the training episode "
+                         f"({config.episode_s} s) to score")
+    policy = model.policy
+    params = actor_parameters(policy)
+    opt = th.optim.Adam(params, lr=c.learning_rate)
+    env = AHCVectorEnv(num_envs=c.n_envs, **env_kwargs)
+    env.reset(seed=[int(s) for s in np.random.SeedSequence(PATHWISE_ENTROPY, spawn_key=(int(seed),))
+                    .generate_state(c.n_envs)])
+    t0 = time.perf_counter()
+    table, rollout_pct = [], []
+    best: tuple[float, int, dict[str, float], dict[str, Any]] | None = None
+    for it in range(c.iterations + 1):
+        if it % c.validate_every == 0 or it == c.iterations:
+            scores = validate(model)
+            mean = float(np.mean(list(scores.values())))
+            table.append([it, mean, float(np.mean(rollout_pct)) if rollout_pct else None])
+            rollout_pct = []
+            if best is None or mean > best[0]:
+                best = (mean, it, scores, copy.deepcopy(policy.state_dict()))
+            if on_iteration is not None:
+                on_iteration(it, {"validation_mean": mean, "wall_s": round(time.perf_counter() - t0, 1)})
+        if it == c.iterations:
+            break
+        if it > 0:
+            env.reset()
+        rollout = roll_out(policy, env, swash_index, config.winch.swash_limit)
+        loss, pct = outcome_loss(policy, rollout, first, phi, gamma, config.command_scale,
+                                 (config.obs_history - 1) * N_MEASUREMENTS)
+        rollout_pct.append(float(pct.mean()))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    env.close()
+    policy.load_state_dict(best[3])
+    return {**asdict(c), "entropy": PATHWISE_ENTROPY, "seed": int(seed), "table": table, "iteration": best[1],
+            "validation": best[2], "wall_s": round(time.perf_counter() - t0, 1)}
+
+
+def pathwise_saved_agent(src: str | Path, settings: dict[str, Any], dest: str | Path | None = None, seed: int = 0,
+                         eval_seeds: int = 2, eval_scored_s: float = 100.0, verbose: int = 0) -> dict[str, Any]:
+    """Run the stage on the PPO agent saved at ``src`` (a zip with its ``ahc-train`` card) and save
+    the result at ``dest`` (default: in its place), card and all; returns what the card records
+    under ``training.pathwise`` (validation as ``ahc-train``'s: ``eval_seeds`` episodes per
+    condition, ``eval_scored_s`` scored)."""
+    import json
+
+    from ahc_env.agent_card import agents_dir
+    from ahc_env.sb3_zip import load_sb3_zip
+    from stable_baselines3 import PPO
+    from train.train import save_agent, validate, validation_env_kwargs
+
+    src = Path(src).with_suffix(".zip")
+    dest = src if dest is None else Path(dest).with_suffix(".zip")
+    if dest.resolve().parent == agents_dir().resolve():
+        raise ValueError(f"the agent's path {dest} is in the shipped agents' folder; write it elsewhere and ship it "
+                         "with python -m train.ship")
+    try:
+        card = json.loads(src.with_suffix(".json").read_text())
+        env_kwargs = card["training"]["env_kwargs"]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise ValueError(f"agent {src}: needs the card ahc-train writes beside it ({src.with_suffix('.json').name}, "
+                         "with training.env_kwargs)") from None
+    if card.get("obs_normalization"):
+        raise ValueError(f"agent {src}: its card normalises the observations outside the policy; pathwise needs an "
+                         "agent whose policy normalises them itself (obs_scaling: physical)")
+    if str(card.get("algo", "")).lower() != "ppo" or card.get("residual"):
+        raise ValueError(f"agent {src}: pathwise is for a PPO agent's own action, not "
+                         f"{'a residual agent' if card.get('residual') else str(card.get('algo')).upper()}")
+    model = load_sb3_zip(PPO, src)
+    interface, extra = card["env_kwargs"], validation_env_kwargs(env_kwargs)
+
+    def report(it: int, info: dict[str, Any]) -> None:
+        if verbose:
+            print(f"[pathwise] iteration {it}: validation mean {info['validation_mean']:.3f} %, {info['wall_s']:.0f} s",
+                  flush=True)
+
+    found = pathwise(model, env_kwargs, check_pathwise(settings, "pathwise"), seed,
+                     lambda m: validate(m, None, interface, eval_seeds, eval_scored_s, extra_env_kwargs=extra), report)
+    training = {k: v for k, v in card["training"].items() if k not in ("env_kwargs", "sha256", "obs_stats")}
+    save_agent(model, None, dest, "ppo", env_kwargs, {**training, "pathwise": found})
+    return found
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+    import sys
+
+    parser = argparse.ArgumentParser(prog="python -m train.pathwise", description=__doc__.split("\n\n")[0])
+    parser.add_argument("agent", help="a PPO agent's zip written by ahc-train (its card beside it)")
+    parser.add_argument("--out", required=True, help="where to write the result (a .zip path; its card beside it)")
+    defaults = PathwiseConfig()
+    for field, value in asdict(defaults).items():
+        parser.add_argument(f"--{field.replace('_', '-')}", type=type(value), default=value)
+    parser.add_argument("--seed", type=int, default=0, help="seeds the rollouts' draws")
+    parser.add_argument("--eval-seeds", type=int, default=2, help="validation episodes per condition (as ahc-train's)")
+    parser.add_argument("--eval-scored-s", type=float, default=100.0, help="validation seconds scored (as ahc-train's)")
+    args = parser.parse_args(argv)
+    th.set_num_threads(1)  # as ahc-train trains: the same result on any machine's thread count
+    try:
+        if args.eval_seeds < 1 or not args.eval_scored_s > 0:
+            raise ValueError(f"--eval-seeds must be >= 1 and --eval-scored-s > 0, got {args.eval_seeds} and "
+                             f"{args.eval_scored_s}")
+        settings = {field: getattr(args, field) for field in asdict(defaults)}
+        found = pathwise_saved_agent(args.agent, settings, args.out, args.seed, args.eval_seeds, args.eval_scored_s,
+                                     verbose=1)
+    except ValueError as exc:
+        print(f"pathwise: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"iteration {found['iteration']} kept: validation mean {found['table'][0][1]:.3f} -> "
+          f"{np.mean(list(found['validation'].values())):.3f} % ({found['wall_s']:.0f} s); "
+          f"saved {Path(args.out).with_suffix('.zip')}")
+    return 0
+
+
+__all__ = ["PATHWISE_ENTROPY", "PathwiseConfig", "Rollout", "check_pathwise", "deterministic_action",
+           "outcome_loss", "pathwise", "pathwise_saved_agent", "roll_out"]
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
