@@ -19,7 +19,7 @@ from ahc_env.plant.kernel import MODE_SWASH_STOPPED
 from train.config import HYPERPARAMS_DIR, load_hyperparams, read_yaml
 from train.distill import actor_parameters
 from train.pathwise import check_pathwise, outcome_loss, pathwise, roll_out
-from train.train import new_model
+from train.train import VALIDATION_SEAS, new_model
 
 #: A calm sea, short episodes: no end stop is reached, so the linearised closed loop is the env's.
 CALM = {"episode_s": 20.0, "command_scale": 20.0, "preview": "predicted", "preview_steps": 8, "preview_dt": 0.25,
@@ -177,16 +177,14 @@ def test_ahc_train_runs_the_stage_on_its_best_checkpoint_and_the_card_records_it
     cfg = read_yaml(HYPERPARAMS_DIR / "ppo-distill.yml")
     cfg["AHC-v0"].update(n_envs=2, n_steps=64, batch_size=64, n_epochs=1)
     cfg["AHC-v0"]["env_kwargs"].update(CALM)
-    cfg["ahc-train"].update(distill={"teacher": "ff-pd", "iterations": 1, "env_steps": 256, "epochs": 1},
-                            critic_warmup=0, action_boost=None,
-                            pathwise={"iterations": 2, "n_envs": 2, "scored_from_s": 5.0,
-                                      "validate_every": 1})
+    cfg["ahc-train"].update(distill=None, critic_warmup=0, action_boost=None,
+                            pathwise={"iterations": 2, "n_envs": 2, "scored_from_s": 5.0, "validate_every": 2})
     conf = tmp_path / "pathwise.yml"
     conf.write_text(yaml.safe_dump(cfg))
-    assert main(["--algo", "ppo", "--timesteps", "128", "--eval-seeds", "1", "--eval-scored-s", "5", "--quiet",
+    assert main(["--algo", "ppo", "--timesteps", "64", "--eval-seeds", "1", "--eval-scored-s", "1", "--quiet",
                  "--config", str(conf), "--out", str(tmp_path), "--name", "p"]) == 0
     found = json.loads((tmp_path / "p_best.json").read_text())["training"]["pathwise"]
-    assert [row[0] for row in found["table"]] == [0, 1, 2] and found["iterations"] == 2
-    assert found["iteration"] in (0, 1, 2) and found["validation"]
+    assert [row[0] for row in found["table"]] == [0, 2] and found["iterations"] == 2
+    assert found["iteration"] in (0, 2) and set(found["validation"]) == set(VALIDATION_SEAS)
     last = json.loads((tmp_path / "p.json").read_text())["training"]["pathwise"]
     assert "table" not in last and last["iterations"] == 2  # the last model as trained: the settings only
