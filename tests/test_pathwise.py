@@ -44,15 +44,17 @@ def warm_model(env_kwargs, seed=0, gain=1.0):
     return model, cfg.env_kwargs
 
 
-def free_frame(obs, config):
+def newest_frame(obs, config):
     return obs[:, (config.obs_history - 1) * N_MEASUREMENTS:]
 
 
 def test_the_measurements_move_with_the_winch_state_as_the_jacobian_says_and_nothing_else_does():
-    """Two envs on the same draw, their commands apart for the last half second: the newest frame differs by
-    ``J (x2 - x1)`` (the env's own states), and the heave, the setpoint and the forecast not at all:
-    the commands reach the observation only through the winch."""
-    kwargs = {**ROUGH, "noise": "high", "setpoint_step": (5.0, 25.0, 1.0)}
+    """Two envs on the same draw (encoder noise, a setpoint step, the realistic MRU read through its
+    compensation and history estimate), their commands apart for the last half second: the newest
+    frame differs by ``J (x2 - x1)`` (the env's own states), and the heave, the setpoint and the
+    forecast not at all: the commands reach the observation only through the winch."""
+    kwargs = {**ROUGH, "noise": "high", "setpoint_step": (5.0, 25.0, 1.0), "mru": "realistic", "mru_band_rad_s": 0.075,
+              "mru_gain_window_s": 30.0, "mru_history_s": 10.0}
     config = AHCConfig.from_kwargs(**kwargs)
     envs = [AHCVectorEnv(num_envs=1, **kwargs) for _ in range(2)]
     for env in envs:
@@ -64,7 +66,7 @@ def test_the_measurements_move_with_the_winch_state_as_the_jacobian_says_and_not
             env.core.step(a + (0.03 if (j == 1 and k >= 290) else 0.0))
     x1, x2 = envs[0].core.x[0], envs[1].core.x[0]
     assert abs(x2[3] - x1[3]) > 1e-3  # the rope moved apart
-    d_obs = free_frame(envs[1].core.obs, config)[0].astype(float) - free_frame(envs[0].core.obs, config)[0]
+    d_obs = newest_frame(envs[1].core.obs, config)[0].astype(float) - newest_frame(envs[0].core.obs, config)[0]
     jac = measurement_state_jacobian(envs[0].core.per_env[0, 1])
     predicted = jac @ (x2 - x1)
     np.testing.assert_allclose(d_obs[:N_MEASUREMENTS], predicted, rtol=2e-3, atol=2e-6)
@@ -160,6 +162,15 @@ def test_the_stage_raises_a_detuned_actor_keeps_its_best_and_is_reproducible():
 def test_bad_pathwise_settings_are_named(value, match):
     with pytest.raises(ValueError, match=match):
         check_pathwise(value, "ppo.yml: ahc-train.pathwise")
+
+
+def test_a_config_that_cannot_run_the_stage_is_refused_by_name(tmp_path):
+    cfg = read_yaml(HYPERPARAMS_DIR / "ppo-distill.yml")
+    cfg["ahc-train"].update(obs_scaling=None, pathwise={"iterations": 1})
+    conf = tmp_path / "stats.yml"
+    conf.write_text(yaml.safe_dump(cfg))
+    with pytest.raises(ValueError, match="pathwise differentiates .* needs algo ppo and obs_scaling physical"):
+        load_hyperparams("ppo", conf)
 
 
 def test_pathwise_refuses_what_it_cannot_differentiate():
