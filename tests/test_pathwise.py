@@ -197,5 +197,11 @@ def test_ahc_train_runs_the_stage_on_its_best_checkpoint_and_the_card_records_it
     found = json.loads((tmp_path / "p_best.json").read_text())["training"]["pathwise"]
     assert [row[0] for row in found["table"]] == [0, 2] and found["iterations"] == 2
     assert found["iteration"] in (0, 2) and set(found["validation"]) == set(VALIDATION_SEAS)
+    from ahc_env.agent_card import load_agent
+    from train.policies import actor_head
+
+    best = load_agent(tmp_path / "p_best.zip").model
+    assert found["iteration"] == 0 or np.any(best.policy.action_net.weight.detach().numpy() != 0.0)
+    assert np.all(actor_head(best).bias.detach().numpy() == 0.0)  # the odd actor stays odd
     last = json.loads((tmp_path / "p.json").read_text())["training"]["pathwise"]
     assert "table" not in last and last["iterations"] == 2  # the last model as trained: the settings only

@@ -302,6 +302,7 @@ def pathwise_saved_agent(src: str | Path, settings: dict[str, Any], dest: str | 
     from ahc_env.agent_card import agents_dir
     from ahc_env.sb3_zip import load_sb3_zip
     from stable_baselines3 import PPO
+    from train.policies import make_odd
     from train.train import save_agent, validate, validation_env_kwargs
 
     src = Path(src).with_suffix(".zip")
@@ -322,6 +323,8 @@ def pathwise_saved_agent(src: str | Path, settings: dict[str, Any], dest: str | 
         raise ValueError(f"agent {src}: pathwise is for a PPO agent's own action, not "
                          f"{'a residual agent' if card.get('residual') else str(card.get('algo')).upper()}")
     model = load_sb3_zip(PPO, src)
+    if card["training"].get("odd_policy"):
+        make_odd(model)  # a loaded zip does not keep the head's bias frozen; an odd actor must stay odd
     interface, extra = card["env_kwargs"], validation_env_kwargs(env_kwargs)
 
     def report(it: int, info: dict[str, Any]) -> None:
