@@ -137,31 +137,11 @@ def boost_saved_agent(src: str | Path, settings: dict[str, Any], dest: str | Pat
     it boosted at ``dest`` (default: in its place), card and all; returns what the card records
     under ``training.action_boost``, the boosted actor's validation scores among it (``eval_seeds``
     and ``eval_scored_s`` as ``ahc-train``'s validation takes them)."""
-    import json
-
-    from ahc_env.agent_card import agents_dir
-    from ahc_env.sb3_zip import load_sb3_zip
-    from stable_baselines3 import PPO
+    from train.checkpoint import saved_ppo_agent
     from train.train import save_agent, validate, validation_env_kwargs
 
-    src = Path(src).with_suffix(".zip")
-    dest = src if dest is None else Path(dest).with_suffix(".zip")
-    if dest.resolve().parent == agents_dir().resolve():
-        raise ValueError(f"the boosted agent's path {dest} is in the shipped agents' folder; write it elsewhere and "
-                         "ship it with python -m train.ship")
-    try:
-        card = json.loads(src.with_suffix(".json").read_text())
-        env_kwargs = card["training"]["env_kwargs"]
-    except (OSError, ValueError, KeyError, TypeError):
-        raise ValueError(f"agent {src}: needs the card ahc-train writes beside it ({src.with_suffix('.json').name}, "
-                         "with training.env_kwargs)") from None
-    if card.get("obs_normalization"):
-        raise ValueError(f"agent {src}: its card normalises the observations outside the policy; the action boost "
-                         "needs an agent whose policy normalises them itself (obs_scaling: physical)")
-    if str(card.get("algo", "")).lower() != "ppo" or card.get("residual"):
-        raise ValueError(f"agent {src}: the action boost is for a PPO agent's own action, not "
-                         f"{'a residual agent' if card.get('residual') else str(card.get('algo')).upper()}")
-    model = load_sb3_zip(PPO, src)
+    src, dest, card, model = saved_ppo_agent(src, dest, "action boost")
+    env_kwargs = card["training"]["env_kwargs"]
     found = search_boost(model, env_kwargs, settings)
     interface = card["env_kwargs"]
     found["validation"] = validate(model, None, interface, eval_seeds, eval_scored_s,

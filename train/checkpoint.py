@@ -44,6 +44,41 @@ def apply_resume_hyperparams(model, cfg: TrainConfig) -> None:
             setattr(model, key, value)
 
 
+def saved_ppo_agent(src: str | os.PathLike[str], dest: str | os.PathLike[str] | None, stage: str):
+    """A PPO agent ``ahc-train`` saved, for a stage that rewrites it (the action boost, pathwise):
+    ``(src, dest, card, model)``, ``dest`` the zip path to write (``src`` itself by default).
+
+    ValueError, naming ``stage``, if ``dest`` is in the shipped agents' folder, the card is missing
+    or lacks ``training.env_kwargs``, the observations are normalised outside the policy, or the
+    agent is not a PPO agent's own action (another algorithm, or a residual agent).
+    """
+    import json
+
+    from stable_baselines3 import PPO
+
+    from ahc_env.agent_card import agents_dir
+    from ahc_env.sb3_zip import load_sb3_zip
+
+    src = Path(src).with_suffix(".zip")
+    dest = src if dest is None else Path(dest).with_suffix(".zip")
+    if dest.resolve().parent == agents_dir().resolve():
+        raise ValueError(f"the {stage}'s output {dest} is in the shipped agents' folder; write it elsewhere and ship "
+                         "it with python -m train.ship")
+    try:
+        card = json.loads(src.with_suffix(".json").read_text())
+        card["training"]["env_kwargs"]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise ValueError(f"agent {src}: needs the card ahc-train writes beside it ({src.with_suffix('.json').name}, "
+                         "with training.env_kwargs)") from None
+    if card.get("obs_normalization"):
+        raise ValueError(f"agent {src}: its card normalises the observations outside the policy; the {stage} needs "
+                         "an agent whose policy normalises them itself (obs_scaling: physical)")
+    if str(card.get("algo", "")).lower() != "ppo" or card.get("residual"):
+        raise ValueError(f"agent {src}: the {stage} is for a PPO agent's own action, not "
+                         f"{'a residual agent' if card.get('residual') else str(card.get('algo')).upper()}")
+    return src, dest, card, load_sb3_zip(PPO, src)
+
+
 def checkpoint_timesteps(path: str | os.PathLike[str]) -> int | None:
     """The env steps a checkpoint was trained for (its zip's ``data`` ``num_timesteps``, plain
     JSON: nothing is unpickled), or ``None`` where the zip does not say; a file that is not a
