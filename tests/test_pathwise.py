@@ -14,11 +14,9 @@ from ahc_env.envs.config import AHCConfig
 from ahc_env.envs.core import N_MEASUREMENTS, OBS_NAMES, measurement_state_jacobian, observation_names
 from ahc_env.envs.sb3 import make_sb3_vec_env
 from ahc_env.envs.vector import AHCVectorEnv
-from ahc_env.plant import discretize
-from ahc_env.plant.kernel import MODE_SWASH_STOPPED
 from train.config import HYPERPARAMS_DIR, load_hyperparams, read_yaml
 from train.distill import actor_parameters
-from train.pathwise import check_pathwise, outcome_loss, pathwise, roll_out
+from train.pathwise import check_pathwise, control_period_transitions, outcome_loss, pathwise, roll_out
 from train.train import VALIDATION_SEAS, new_model
 
 #: A calm sea, short episodes: no end stop is reached, so the linearised closed loop is the env's.
@@ -84,9 +82,7 @@ def _score(model, kwargs, seeds):
 
 def _loss_gradient(model, kwargs, seeds, first):
     rollout, config = _score(model, kwargs, seeds)
-    disc = discretize(config.winch, config.control_dt)
-    phi = np.stack([disc.phi[m] for m in (0, MODE_SWASH_STOPPED)])
-    gam = np.stack([disc.gam[m, :, 0] for m in (0, MODE_SWASH_STOPPED)])
+    phi, gam = control_period_transitions(config)
     params = actor_parameters(model.policy)
     loss, pct = outcome_loss(model.policy, rollout, first, phi, gam, config.command_scale, 0)
     grads = th.autograd.grad(loss, params)

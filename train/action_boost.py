@@ -69,15 +69,9 @@ class BoostSearch:
 def check_action_boost(value: Any, who: str) -> dict[str, Any]:
     """``value`` (a config's ``action_boost`` mapping) checked, as a plain dict of every field;
     ValueError naming the bad key or value."""
-    from train.config import real_in, whole_number
+    from train.config import real_in, settings_with_defaults, whole_number
 
-    fields = BoostSearch.__dataclass_fields__
-    if not isinstance(value, dict):
-        raise ValueError(f"{who} must be a mapping of {list(fields)}, got {value!r}")
-    unknown = [k for k in value if k not in fields]
-    if unknown:
-        raise ValueError(f"{who} got unknown key {unknown[0]!r}; allowed: {list(fields)}")
-    out = {**asdict(BoostSearch()), **value}
+    out = settings_with_defaults(value, BoostSearch(), who)
     for key, low, high, ends in (("above", 0.0, 1.0, "()"), ("boost", 0.0, 10.0, "[]")):
         items = out[key] if isinstance(out[key], (list, tuple)) else [out[key]]
         if not items:

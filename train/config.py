@@ -16,7 +16,7 @@ import inspect
 import math
 import numbers
 import re
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -378,6 +378,19 @@ REAL_KEYS = {"gamma": (0.0, 1.0, "(]"), "gae_lambda": (0.0, 1.0, "[]"), "tau": (
              "noise_std": (0.0, math.inf, "[)"), "rms_prop_eps": (0.0, math.inf, "()")}
 #: Algorithm arguments that must be booleans.
 BOOL_KEYS = ("use_sde", "normalize_advantage", "optimize_memory_usage", "use_sde_at_warmup", "use_rms_prop")
+
+
+def settings_with_defaults(value: Any, defaults: Any, who: str) -> dict[str, Any]:
+    """A stage's settings mapping (``distill``, ``action_boost``, ``pathwise``) over the fields of
+    ``defaults`` (a dataclass instance): every field, the given ones replacing its defaults;
+    ValueError naming ``who`` if ``value`` is not a mapping or has a key that is not a field."""
+    fields = list(type(defaults).__dataclass_fields__)
+    if not isinstance(value, dict):
+        raise ValueError(f"{who} must be a mapping of {fields}, got {value!r}")
+    unknown = [k for k in value if k not in fields]
+    if unknown:
+        raise ValueError(f"{who} got unknown key {unknown[0]!r}; allowed: {fields}")
+    return {**asdict(defaults), **value}
 
 
 def whole_number(name: str, value: Any, low: int) -> int:

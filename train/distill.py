@@ -84,15 +84,9 @@ def check_distill(value: Any, who: str) -> dict[str, Any]:
     """``value`` (a config's ``distill`` mapping) checked, as a plain dict of every field;
     ValueError naming the bad key or value."""
     from baselines.observation_stepper import RESIDUAL_BASES
-    from train.config import real_in, whole_number
+    from train.config import real_in, settings_with_defaults, whole_number
 
-    if not isinstance(value, dict):
-        raise ValueError(f"{who} must be a mapping of {list(DistillConfig.__dataclass_fields__)}, got {value!r}")
-    fields = DistillConfig.__dataclass_fields__
-    unknown = [k for k in value if k not in fields]
-    if unknown:
-        raise ValueError(f"{who} got unknown key {unknown[0]!r}; allowed: {list(fields)}")
-    out = {**asdict(DistillConfig()), **value}
+    out = settings_with_defaults(value, DistillConfig(), who)
     if out["teacher"] not in RESIDUAL_BASES:
         raise ValueError(f"{who}.teacher must be one of {list(RESIDUAL_BASES)}, got {out['teacher']!r}")
     for key, low in (("iterations", 1), ("env_steps", 1), ("epochs", 1), ("batch_size", 1)):

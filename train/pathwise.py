@@ -34,7 +34,7 @@ validation, selection and evaluation seeds. The stage needs a PPO agent whose po
 its own observations (``obs_scaling: physical``) and one frame of observation (``obs_history``
 1). In a config's ``ahc-train`` section (``train/hyperparams/ppo-distill-6s-history.yml``)::
 
-    pathwise: {iterations: 100, learning_rate: 1.0e-5}
+    pathwise: {iterations: 100, learning_rate: 3.0e-5}
 
 ``ahc-train`` then runs it on the best checkpoint, after the action boost. On an agent already
 trained::
@@ -87,15 +87,9 @@ class PathwiseConfig:
 def check_pathwise(value: Any, who: str) -> dict[str, Any]:
     """``value`` (a config's ``pathwise`` mapping) checked, as a plain dict of every field;
     ValueError naming the bad key or value."""
-    from train.config import real_in, whole_number
+    from train.config import real_in, settings_with_defaults, whole_number
 
-    fields = PathwiseConfig.__dataclass_fields__
-    if not isinstance(value, dict):
-        raise ValueError(f"{who} must be a mapping of {list(fields)}, got {value!r}")
-    unknown = [k for k in value if k not in fields]
-    if unknown:
-        raise ValueError(f"{who} got unknown key {unknown[0]!r}; allowed: {list(fields)}")
-    out = {**asdict(PathwiseConfig()), **value}
+    out = settings_with_defaults(value, PathwiseConfig(), who)
     for key, low in (("iterations", 1), ("n_envs", 1), ("validate_every", 1)):
         out[key] = whole_number(f"{who}.{key}", out[key], low)
     out["learning_rate"] = real_in(f"{who}.learning_rate", out["learning_rate"], 0.0, 1.0, "(]")
@@ -156,6 +150,18 @@ def roll_out(policy: Any, env: Any, swash_index: int, swash_limit: float) -> Rol
         obs = core.obs.copy()
         modes[k] = (np.abs(obs[:, swash_index]) >= swash_limit) * (1 + started)
     return Rollout(obs_all, modes, error, heave, core.per_env[:, 1].copy())
+
+
+def control_period_transitions(config: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The nominal winch of ``config`` (an :class:`~ahc_env.envs.config.AHCConfig`) over one control
+    period, exact ZOH (:func:`ahc_env.plant.discretize`): the transitions ``phi`` (2, 4, 4) and
+    command inputs ``gamma`` (2, 4), free and with the swash held on a stop."""
+    from ahc_env.plant import discretize
+    from ahc_env.plant.kernel import MODE_SWASH_STOPPED
+
+    disc = discretize(config.winch, config.control_dt)
+    modes = (0, MODE_SWASH_STOPPED)
+    return np.stack([disc.phi[m] for m in modes]), np.stack([disc.gam[m, :, 0] for m in modes])
 
 
 def outcome_loss(policy: Any, rollout: Rollout, first: int, phi: np.ndarray, gamma: np.ndarray,
@@ -238,18 +244,13 @@ def pathwise(model: Any, env_kwargs: dict[str, Any], spec: dict[str, Any], seed:
     from ahc_env.envs.config import AHCConfig
     from ahc_env.envs.core import N_MEASUREMENTS, observation_names
     from ahc_env.envs.vector import AHCVectorEnv
-    from ahc_env.plant import discretize
-    from ahc_env.plant.kernel import MODE_SWASH_STOPPED
     from train.distill import actor_parameters
 
     c = PathwiseConfig(**spec)
     config = AHCConfig.from_kwargs(**env_kwargs)
     if config.obs_history != 1:
         raise ValueError(f"pathwise needs one frame of observation (obs_history 1), got {config.obs_history}")
-    disc = discretize(config.winch, config.control_dt)
-    modes = (0, MODE_SWASH_STOPPED)
-    phi = np.stack([disc.phi[m] for m in modes])
-    gamma = np.stack([disc.gam[m, :, 0] for m in modes])
+    phi, gamma = control_period_transitions(config)
     swash_index = observation_names(config).index("swash_angle")
     first = int(round(c.scored_from_s / config.control_dt))
     if first >= config.n_steps:
@@ -350,7 +351,8 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-__all__ = ["PATHWISE_ENTROPY", "PathwiseConfig", "Rollout", "check_pathwise", "deterministic_action",
+__all__ = ["PATHWISE_ENTROPY", "PathwiseConfig", "Rollout", "check_pathwise", "control_period_transitions",
+           "deterministic_action",
            "outcome_loss", "pathwise", "pathwise_saved_agent", "roll_out"]
 
 
