@@ -110,11 +110,14 @@ def test_randomised_sensing_refuses_bad_choices(bad, match):
 
 def test_ahc_train_section_is_checked():
     assert parse_ahc_section(None, "f") == {"obs_scaling": None, "warm_start": None, "odd_policy": None,
-                                            "critic_warmup": None, "residual": None, "distill": None,
-                                            "action_boost": None, "pathwise": None}
+                                            "critic_warmup": None, "eval_freq": None, "residual": None,
+                                            "distill": None, "action_boost": None, "pathwise": None}
     assert parse_ahc_section({"critic_warmup": 10}, "f")["critic_warmup"] == 10
+    assert parse_ahc_section({"critic_warmup": 0, "eval_freq": 25000}, "f")["eval_freq"] == 25000
     for bad, match in (({"warm_start": "lqg"}, "warm_start must be one of"), ({"x": 1}, "unknown key 'x'"),
                        ({"critic_warmup": -1}, "critic_warmup must be a whole number"),
+                       ({"eval_freq": 0}, r"eval_freq must be a whole number >= 1"),
+                       ({"eval_freq": 2.5}, "eval_freq must be a whole number"),
                        ({"obs_scaling": "stats"}, "obs_scaling must be one of"),
                        ({"odd_policy": "yes"}, "odd_policy must be one of")):
         with pytest.raises(ValueError, match=match):

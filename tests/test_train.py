@@ -82,6 +82,23 @@ def test_cli_trains_a_loadable_agent(algo, tmp_path):
     assert resumed["training"]["timesteps"] >= 400 and resumed["training"]["resumed_from"]["timesteps"] >= 300
 
 
+def test_validation_cadence_comes_from_the_config_unless_the_cli_sets_it(tmp_path):
+    import yaml
+
+    cfg = read_yaml(HYPERPARAMS_DIR / "ppo.yml")
+    cfg["AHC-v0"].update(n_envs=2, n_steps=32, batch_size=64, n_epochs=1)
+    cfg["ahc-train"]["eval_freq"] = 64
+    conf = tmp_path / "cadence.yml"
+    conf.write_text(yaml.safe_dump(cfg))
+
+    def validated_at(out, **kw):
+        train("ppo", config=conf, timesteps=192, seed=1, out=out, eval_seeds=1, eval_scored_s=1, verbose=0, **kw)
+        return [int(line.split(",")[0]) for line in (out / "ppo_curve.csv").read_text().splitlines()[1:]]
+
+    assert validated_at(tmp_path / "config") == [64, 128, 192]  # not timesteps // 20 (1000 at the least)
+    assert validated_at(tmp_path / "cli", eval_freq=128) == [128, 192]  # and the last step's model
+
+
 def test_seeds_reproducible(tmp_path):
     a = train("ppo", timesteps=128, seed=5, n_envs=2, out=tmp_path / "a", eval_seeds=1, eval_scored_s=2,
               overrides={"n_steps": 64, "batch_size": 64, "n_epochs": 1}, verbose=0)

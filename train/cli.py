@@ -80,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "a shipped agent matching its card needs no flag)")
     p.add_argument("--tensorboard", default=None, metavar="DIR", help="write TensorBoard logs to DIR")
     p.add_argument("--progress-bar", action="store_true", help="show SB3's progress bar (needs tqdm and rich)")
-    p.add_argument("--eval-freq", type=int, default=None, help="validation every N env steps (default: timesteps/20)")
+    p.add_argument("--eval-freq", type=int, default=None, help="validation every N env steps (default: the config's ahc-train eval_freq, else timesteps/20)")
     p.add_argument("--eval-seeds", type=int, default=2, help="validation episodes per sea (2)")
     p.add_argument("--eval-scored-s", type=float, default=100.0, help="scored seconds per validation episode (100)")
     p.add_argument("--plot", action="store_true", help="write NAME_curve.png from the learning curve at the end")

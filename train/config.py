@@ -50,6 +50,9 @@ AHC_TRAIN_KEYS = {
     # env steps during which only the critic learns (the actor frozen): a warm-started actor
     # is not moved by the advantages of an untrained value function. An int >= 0.
     "critic_warmup": int,
+    # env steps between validations (the best checkpoint is chosen among them); default
+    # n_timesteps // 20. ahc-train's --eval-freq overrides it. An int >= 1.
+    "eval_freq": int,
     # {base: NAME, scale: FRACTION[, mru: SENSOR]}: a residual agent; the env applies the causal
     # controller NAME (baselines.observation_stepper.RESIDUAL_BASES, stepped from the observation)
     # plus FRACTION times the agent's action (baselines/observation_stepper.py,
@@ -218,7 +221,8 @@ def parse_ahc_section(section: Any, source: str) -> dict[str, Any]:
         if value is None:  # off (a parsed section lists every key)
             pass
         elif AHC_TRAIN_KEYS[key] is int:
-            value = whole_number(f"{source}: {AHC_TRAIN_SECTION}.{key}", value, 0)
+            low = 1 if key == "eval_freq" else 0  # validating every 0 steps is no cadence
+            value = whole_number(f"{source}: {AHC_TRAIN_SECTION}.{key}", value, low)
         elif key == "residual":
             from baselines.observation_stepper import check_residual
 

@@ -427,7 +427,7 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
     if tensorboard and resume is not None:
         model.tensorboard_log = tensorboard
     interface = interface_kwargs(cfg.env_kwargs)
-    eval_freq = int(eval_freq or max(total // 20, 1000))
+    eval_freq = int(eval_freq or cfg.ahc["eval_freq"] or max(total // 20, 1000))
     callback = ValidationCallback(interface, cfg, out, name, eval_freq, eval_seeds, eval_scored_s, training, t0, verbose,
                                   on_validation, validate_start="distill" in training)
     callbacks = [CriticWarmup(cfg.ahc["critic_warmup"]), callback] if cfg.ahc["critic_warmup"] else callback

@@ -5,10 +5,12 @@
 # Seeds 0 / 1 / 2 (side by side, 27-28 minutes each with the boost): boosted validation means
 # 90.45 / 90.49 / 90.37, training draws 84.89 / 84.94 / 84.91; over evaluation seeds 0-9,
 # composites 94.96 / 95.00 / 94.95 (mpc-predict-6s-history 95.07; README "Trained agents").
+# Since 0.14 PPO runs 150k steps, not 500k, validating every 25k as before: no seed's best came
+# later (0, 75k, 150k), so the agents are 0.13's; seed 0 retrains in 21 minutes, bit for bit.
 # ahc-train --algo ppo --config train/hyperparams/ppo-distill-6s-history.yml --seeds 0 --out runs/ppo --plot
 AHC-v0:
   n_envs: 16
-  n_timesteps: !!float 5e5
+  n_timesteps: !!float 1.5e5
   policy: 'MlpPolicy'
   normalize: false
   env_wrapper: train.wrappers.AbsErrorReward
@@ -56,6 +58,7 @@ ahc-train:
   # 1 / rms(teacher action) (train/distill.py::DistillConfig has every setting and its default)
   distill: {teacher: mpc-predict-6s, iterations: 16}
   critic_warmup: 50000    # env steps before the actor moves: its advantages come from a trained value net
+  eval_freq: 25000        # env steps between validations (500k // 20, 0.13's cadence at 5e5 steps)
   # After training, the slope of the actor's large actions (|a| > above) is raised by the boost that
   # scores best on 128 draws of this mix (train/action_boost.py), for the last model and the best
   # checkpoint alike: the student's reversals of the swash plate are smaller than its teacher's.
