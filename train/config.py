@@ -37,6 +37,13 @@ UNSUPPORTED_ZOO_KEYS = ("frame_stack", "callback", "vec_env_wrapper", "monitor_k
 #: id's entry alone, so the file stays the zoo's): settings with no zoo equivalent.
 AHC_TRAIN_SECTION = "ahc-train"
 #: Keys of that section and their allowed values (None: off).
+@dataclass(frozen=True)
+class WholeNumberKey:
+    """An ``ahc-train`` key whose value is a whole number ``>= low``."""
+
+    low: int
+
+
 AHC_TRAIN_KEYS = {
     # "physical": the policy divides each input by its physical scale (ahc_env.envs.core.OBS_SCALES),
     # a fixed normaliser held in the policy, instead of VecNormalize's running statistics.
@@ -48,11 +55,11 @@ AHC_TRAIN_KEYS = {
     # bias=False with tanh, or symmetric=True): the action is an odd function of the inputs.
     "odd_policy": (None, False, True),
     # env steps during which only the critic learns (the actor frozen): a warm-started actor
-    # is not moved by the advantages of an untrained value function. An int >= 0.
-    "critic_warmup": int,
+    # is not moved by the advantages of an untrained value function.
+    "critic_warmup": WholeNumberKey(0),
     # env steps between validations (the best checkpoint is chosen among them); default
-    # n_timesteps // 20. ahc-train's --eval-freq overrides it. An int >= 1.
-    "eval_freq": int,
+    # max(n_timesteps // 20, 1000). ahc-train's --eval-freq overrides it.
+    "eval_freq": WholeNumberKey(1),
     # {base: NAME, scale: FRACTION[, mru: SENSOR]}: a residual agent; the env applies the causal
     # controller NAME (baselines.observation_stepper.RESIDUAL_BASES, stepped from the observation)
     # plus FRACTION times the agent's action (baselines/observation_stepper.py,
@@ -220,9 +227,8 @@ def parse_ahc_section(section: Any, source: str) -> dict[str, Any]:
             raise ValueError(f"{source}: {AHC_TRAIN_SECTION} got unknown key {key!r}; allowed: {list(AHC_TRAIN_KEYS)}")
         if value is None:  # off (a parsed section lists every key)
             pass
-        elif AHC_TRAIN_KEYS[key] is int:
-            low = 1 if key == "eval_freq" else 0  # validating every 0 steps is no cadence
-            value = whole_number(f"{source}: {AHC_TRAIN_SECTION}.{key}", value, low)
+        elif isinstance(AHC_TRAIN_KEYS[key], WholeNumberKey):
+            value = whole_number(f"{source}: {AHC_TRAIN_SECTION}.{key}", value, AHC_TRAIN_KEYS[key].low)
         elif key == "residual":
             from baselines.observation_stepper import check_residual
 
