@@ -2,11 +2,10 @@
 # with the realistic MRU's heave and rate estimated from the last 10 s of compensated samples
 # (mru_history_s, README "Baselines"); the teacher mpc-predict-6s, stepped from that observation,
 # is then mpc-predict-6s-history. Under the ideal sensor the env is ppo-distill-6s.yml's, bit for bit.
-# Seeds 0 / 1 / 2 (side by side, 27-28 minutes each with the boost): boosted validation means
-# 90.45 / 90.49 / 90.37, training draws 84.89 / 84.94 / 84.91; over evaluation seeds 0-9,
-# composites 94.96 / 95.00 / 94.95 (mpc-predict-6s-history 95.07; README "Trained agents").
-# Since 0.14 PPO runs 150k steps, not 500k, validating every 25k as before: no seed's best came
-# later (0, 75k, 150k), so the agents are 0.13's; seed 0 retrains in 21 minutes, bit for bit.
+# Since 0.15 the command reaches 30 (command_scale), not 20: the teacher commands past 20 where the
+# swash's end stops bind, and at 20 the env's clip cut its reversals for teacher and student alike.
+# The exploration (log std) and the distillation's weight floor keep their values in command units.
+# 0.11-0.14's config at 20 is ppo-distill-6s-history-20.yml (README "Shipped agent: ppo").
 # ahc-train --algo ppo --config train/hyperparams/ppo-distill-6s-history.yml --seeds 0 --out runs/ppo --plot
 AHC-v0:
   n_envs: 16
@@ -18,7 +17,7 @@ AHC-v0:
     control_dt: 0.05
     episode_s: 100.0
     command_penalty: 0.0
-    command_scale: 20.0
+    command_scale: 30.0
     preview_steps: 24
     preview_dt: 0.25
     preview: predicted
@@ -49,14 +48,14 @@ AHC-v0:
   # [obs, MLP(obs)] features, linear actor head (train/policies.py); the value net is a plain MLP.
   # The MLP: 3 x 64 ReLU with biases, symmetrised to stay odd: piecewise affine as the teacher's
   # constrained-QP law is (0.6.0's tanh 64 x 64 left 5.6 times the weighted squared error).
-  policy_kwargs: "dict(log_std_init=-4.9, ortho_init=True, share_features_extractor=False, features_extractor_class=__import__('train.policies', fromlist=['SkipMlpExtractor']).SkipMlpExtractor, features_extractor_kwargs=dict(hidden=(64, 64, 64), bias=True, activation='relu', symmetric=True), net_arch=dict(pi=[], vf=[64, 64]))"
+  policy_kwargs: "dict(log_std_init=-5.3, ortho_init=True, share_features_extractor=False, features_extractor_class=__import__('train.policies', fromlist=['SkipMlpExtractor']).SkipMlpExtractor, features_extractor_kwargs=dict(hidden=(64, 64, 64), bias=True, activation='relu', symmetric=True), net_arch=dict(pi=[], vf=[64, 64]))"
 ahc-train:
   odd_policy: true        # head bias fixed at 0 over the symmetrised extractor: a(-x) = -a(x), no command offset to drift
   obs_scaling: physical   # each input over its physical scale, fixed in the policy (ahc_env.envs.core.OBS_SCALES)
   warm_start: ff-pd       # the actor's linear head starts as the ff-pd law (train/warm_start.py)
   # DAgger on the training env: 16 iterations of 64k env steps, each label weighted by its episode's
   # 1 / rms(teacher action) (train/distill.py::DistillConfig has every setting and its default)
-  distill: {teacher: mpc-predict-6s, iterations: 16}
+  distill: {teacher: mpc-predict-6s, iterations: 16, weight_floor: 0.002}
   critic_warmup: 50000    # env steps before the actor moves: its advantages come from a trained value net
   eval_freq: 25000        # env steps between validations (500k // 20, 0.13's cadence at 5e5 steps)
   # After training, the slope of the actor's large actions (|a| > above) is raised by the boost that
