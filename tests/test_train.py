@@ -148,11 +148,19 @@ def test_portable_paths_and_commands():
 
 
 def test_shipped_cards_are_complete():
+    from train.train import REPO_ROOT
+
     for name, path in shipped_agents().items():
         card = json.loads(path.with_suffix(".json").read_text())
         assert absolute_paths(card) == [], absolute_paths(card)
         assert card["training"]["package_version"] and len(card["training"]["git_commit"]) == 40, name
         assert card["training"]["command"].startswith("ahc-train"), name
+        # The card's command retrains it from the repository: its config is there, named in the
+        # command, and still trains on the env the agent was trained on (a config edited after
+        # shipping, or an agent trained from a copy outside the repository, fails here).
+        config = card["training"]["config"].removesuffix(" [AHC-v0]")
+        assert (REPO_ROOT / config).is_file() and f"--config {config}" in card["training"]["command"], name
+        assert load_hyperparams(card["algo"], REPO_ROOT / config).env_kwargs == card["training"]["env_kwargs"], name
         # RL steps, or the distillation's env steps for a best checkpoint taken before RL moved it
         trained = card["training"]["timesteps"] + card["training"].get("distill", {}).get("env_steps_total", 0)
         assert trained > 0 and card["training"]["wall_s"] > 0, name
