@@ -1,4 +1,5 @@
-# The shipped agent from 0.11 to 0.14 (seed 1 in 0.11, the median seed 0 from 0.12), at command_scale 20; since 0.15 ppo-distill-6s-history.yml (30). ppo-distill-6s.yml
+# The shipped agent's config from 0.11 to 0.14 (seed 1 in 0.11, seed 0 in 0.12-0.14), at command_scale 20;
+# since 0.15 the shipped one is ppo-distill-6s-history.yml, the same at 30. This is ppo-distill-6s.yml
 # with the realistic MRU's heave and rate estimated from the last 10 s of compensated samples
 # (mru_history_s, README "Baselines"); the teacher mpc-predict-6s, stepped from that observation,
 # is then mpc-predict-6s-history. Under the ideal sensor the env is ppo-distill-6s.yml's, bit for bit.
@@ -7,7 +8,7 @@
 # composites 94.96 / 95.00 / 94.95 (mpc-predict-6s-history 95.07; README "Trained agents").
 # Since 0.14 PPO runs 150k steps, not 500k, validating every 25k as before: no seed's best came
 # later (0, 75k, 150k), so the agents are 0.13's; seed 0 retrains in 21 minutes, bit for bit.
-# ahc-train --algo ppo --config train/hyperparams/ppo-distill-6s-history.yml --seeds 0 --out runs/ppo --plot
+# ahc-train --algo ppo --config train/hyperparams/ppo-distill-6s-history-20.yml --seeds 0 --out runs/ppo20 --plot
 AHC-v0:
   n_envs: 16
   n_timesteps: !!float 1.5e5
