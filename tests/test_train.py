@@ -158,7 +158,7 @@ def test_shipped_cards_are_complete():
         # The card's command retrains it from the repository: its config is there, named in the
         # command, and still trains on the env the agent was trained on (a config edited after
         # shipping, or an agent trained from a copy outside the repository, fails here).
-        config = card["training"]["config"].removesuffix(" [AHC-v0]")
+        config = card["training"]["config"].removesuffix(f" [{card['env_id']}]")
         assert (REPO_ROOT / config).is_file() and f"--config {config}" in card["training"]["command"], name
         assert load_hyperparams(card["algo"], REPO_ROOT / config).env_kwargs == card["training"]["env_kwargs"], name
         # RL steps, or the distillation's env steps for a best checkpoint taken before RL moved it

@@ -36,7 +36,8 @@ UNSUPPORTED_ZOO_KEYS = ("frame_stack", "callback", "vec_env_wrapper", "monitor_k
 #: Top-level section of a hyperparameter file that only ahc-train reads (rl_zoo3 reads the env
 #: id's entry alone, so the file stays the zoo's): settings with no zoo equivalent.
 AHC_TRAIN_SECTION = "ahc-train"
-#: Keys of that section and their allowed values (None: off).
+
+
 @dataclass(frozen=True)
 class WholeNumberKey:
     """An ``ahc-train`` key whose value is a whole number ``>= low``."""
@@ -44,6 +45,7 @@ class WholeNumberKey:
     low: int
 
 
+#: Keys of that section and their allowed values (None: off).
 AHC_TRAIN_KEYS = {
     # "physical": the policy divides each input by its physical scale (ahc_env.envs.core.OBS_SCALES),
     # a fixed normaliser held in the policy, instead of VecNormalize's running statistics.
