@@ -149,9 +149,35 @@ def test_the_stage_raises_a_detuned_actor_keeps_its_best_and_is_reproducible():
     assert _cheap_validation(kwargs)(model)["calm"] == max(row[1] for row in table)  # the best is kept
 
 
+def test_the_refinement_starts_from_the_best_and_equals_refining_the_saved_result():
+    """A stage with a second run (``refine_iterations``) is the first run followed by a stage of no
+    iterations of its own and the same second run on its result: what ``python -m train.pathwise
+    ZIP --iterations 0 --refine-iterations N`` does to an agent trained without one."""
+    first = {"n_envs": 3, "learning_rate": 3e-3, "scored_from_s": 5.0, "validate_every": 3}
+    refine = {"refine_iterations": 3, "refine_learning_rate": 1e-3}
+    model, kwargs = warm_model(CALM, seed=1, gain=0.6)
+    validate = _cheap_validation(kwargs)
+    whole = pathwise(model, kwargs, check_pathwise({**first, "iterations": 6, **refine}, "test"), seed=5, validate=validate)
+    table = whole["table"]
+    assert [row[0] for row in table] == [0, 3, 6, 9]
+    start_of_refinement = max(row[1] for row in table[:3])
+    assert max(row[1] for row in table) >= start_of_refinement and whole["iteration"] in (0, 3, 6, 9)
+    weights = th.cat([p.detach().flatten() for p in model.policy.parameters()]).numpy()
+
+    split, _ = warm_model(CALM, seed=1, gain=0.6)
+    one = pathwise(split, kwargs, check_pathwise({**first, "iterations": 6}, "test"), seed=5, validate=validate)
+    assert one["table"] == table[:3]  # the first run is the stage without a second, bit for bit
+    two = pathwise(split, kwargs, check_pathwise({**first, "iterations": 0, **refine}, "test"), seed=5, validate=validate)
+    assert [row[0] for row in two["table"]] == [0, 3] and two["table"][0][1] == start_of_refinement
+    assert two["table"][1][1:] == table[3][1:]
+    assert np.array_equal(th.cat([p.detach().flatten() for p in split.policy.parameters()]).numpy(), weights)
+
+
 @pytest.mark.parametrize("value, match", [
-    ({"iterations": 0}, "iterations must be a whole number >= 1"),
+    ({"iterations": -1}, "iterations must be a whole number >= 0"),
     ({"learning_rate": 0.0}, r"learning_rate must be a real number in \(0, 1\]"),
+    ({"refine_iterations": 2.5}, "refine_iterations must be a whole number >= 0"),
+    ({"refine_learning_rate": 2.0}, r"refine_learning_rate must be a real number in \(0, 1\]"),
     ({"window_s": 5}, "unknown key 'window_s'"),
     ([1, 2], "must be a mapping"),
 ])

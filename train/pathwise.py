@@ -27,19 +27,27 @@ payload error, ``z`` the true heave): its gradient is minus that of the mean hea
 each draw weighted as the composite weights a scenario. The tangent runs from each episode's
 start, so no command's effect is cut off. Adam steps the actor; every
 ``validate_every`` iterations the actor is scored on ``ahc-train``'s validation conditions and the
-best is kept, as ``ahc-train`` keeps its best checkpoint.
+best is kept, as ``ahc-train`` keeps its best checkpoint. A second run at a smaller step
+(``refine_iterations``, ``refine_learning_rate``; 0.16) starts from that best with Adam restarted:
+at the first run's step the validation only wanders once the stage has come near its optimum
+(0.14 found more steps and a larger one gave nothing), and a smaller one settles there.
 
 The draws come from a seed space of their own (:data:`PATHWISE_ENTROPY`), disjoint from the
 validation, selection and evaluation seeds. The stage needs a PPO agent whose policy normalises
 its own observations (``obs_scaling: physical``) and one frame of observation (``obs_history``
 1). In a config's ``ahc-train`` section (``train/hyperparams/ppo-distill-6s-history.yml``)::
 
-    pathwise: {iterations: 100, learning_rate: 3.0e-5}
+    pathwise: {iterations: 100, learning_rate: 3.0e-5, refine_iterations: 50, refine_learning_rate: 1.0e-5}
 
 ``ahc-train`` then runs it on the best checkpoint, after the action boost. On an agent already
 trained::
 
     python -m train.pathwise runs/ppo/ppo-s0_best.zip --out runs/ppo/ppo-s0_pathwise.zip
+
+The second run (``refine_*``) starts from the best validated actor of the first, so a stage of
+no iterations of its own with the same second run, on an agent whose stage had none (0.13-0.15's),
+gives it what the whole stage would have: ``--iterations 0 --refine-iterations 50
+--refine-learning-rate 1e-5 --seed K``.
 """
 
 from __future__ import annotations
@@ -75,6 +83,12 @@ class PathwiseConfig:
         fit comes at 30 s; before it the policy runs on its warm-up).
     validate_every : int
         Iterations between validations (the start is validated too).
+    refine_iterations : int
+        Gradient steps of a second run at ``refine_learning_rate``, from the best validated actor
+        of the first, with Adam restarted and draws of their own; 0: none.
+    refine_learning_rate : float
+        Adam's step size in the second run: a smaller step settles where the first one's step
+        only wanders (README "Changed in 0.16").
     """
 
     iterations: int = 100
@@ -82,6 +96,8 @@ class PathwiseConfig:
     learning_rate: float = 1e-5
     scored_from_s: float = 30.0
     validate_every: int = 10
+    refine_iterations: int = 0
+    refine_learning_rate: float = 1e-5
 
 
 def check_pathwise(value: Any, who: str) -> dict[str, Any]:
@@ -90,9 +106,10 @@ def check_pathwise(value: Any, who: str) -> dict[str, Any]:
     from train.config import real_in, settings_with_defaults, whole_number
 
     out = settings_with_defaults(value, PathwiseConfig(), who)
-    for key, low in (("iterations", 1), ("n_envs", 1), ("validate_every", 1)):
+    for key, low in (("iterations", 0), ("n_envs", 1), ("validate_every", 1), ("refine_iterations", 0)):
         out[key] = whole_number(f"{who}.{key}", out[key], low)
-    out["learning_rate"] = real_in(f"{who}.learning_rate", out["learning_rate"], 0.0, 1.0, "(]")
+    for key in ("learning_rate", "refine_learning_rate"):
+        out[key] = real_in(f"{who}.{key}", out[key], 0.0, 1.0, "(]")
     out["scored_from_s"] = real_in(f"{who}.scored_from_s", out["scored_from_s"], 0.0, 1e5, "[)")
     return out
 
@@ -258,34 +275,45 @@ def pathwise(model: Any, env_kwargs: dict[str, Any], spec: dict[str, Any], seed:
                          f"({config.episode_s} s) to score")
     policy = model.policy
     params = actor_parameters(policy)
-    opt = th.optim.Adam(params, lr=c.learning_rate)
     env = AHCVectorEnv(num_envs=c.n_envs, **env_kwargs)
-    env.reset(seed=[int(s) for s in np.random.SeedSequence(PATHWISE_ENTROPY, spawn_key=(int(seed),))
-                    .generate_state(c.n_envs)])
     t0 = time.perf_counter()
-    table, rollout_pct = [], []
+    table: list[list[Any]] = []
     best: tuple[float, int, dict[str, float], dict[str, Any]] | None = None
-    for it in range(c.iterations + 1):
-        if it % c.validate_every == 0 or it == c.iterations:
-            scores = validate(model)
-            mean = float(np.mean(list(scores.values())))
-            table.append([it, mean, float(np.mean(rollout_pct)) if rollout_pct else None])
-            rollout_pct = []
-            if best is None or mean > best[0]:
-                best = (mean, it, scores, copy.deepcopy(policy.state_dict()))
-            if on_iteration is not None:
-                on_iteration(it, {"validation_mean": mean, "wall_s": round(time.perf_counter() - t0, 1)})
-        if it == c.iterations:
-            break
-        if it > 0:
-            env.reset()
-        rollout = roll_out(policy, env, swash_index, config.winch.swash_limit)
-        loss, pct = outcome_loss(policy, rollout, first, phi, gamma, config.command_scale,
-                                 (config.obs_history - 1) * N_MEASUREMENTS)
-        rollout_pct.append(float(pct.mean()))
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
+    done = 0
+    for run, (steps, learning_rate) in enumerate(((c.iterations, c.learning_rate),
+                                                  (c.refine_iterations, c.refine_learning_rate))):
+        if run:
+            if not steps:
+                break
+            policy.load_state_dict(best[3])
+        opt = th.optim.Adam(params, lr=learning_rate)
+        # the first run's draws are those of the stage before it had a second one (0.13-0.15)
+        key = (int(seed),) if run == 0 else (int(seed), run)
+        env.reset(seed=[int(s) for s in np.random.SeedSequence(PATHWISE_ENTROPY, spawn_key=key).generate_state(c.n_envs)])
+        rollout_pct: list[float] = []
+        for k in range(steps + 1):
+            it = done + k
+            if (k % c.validate_every == 0 or k == steps) and not (run and k == 0):  # the second starts validated
+                scores = validate(model)
+                mean = float(np.mean(list(scores.values())))
+                table.append([it, mean, float(np.mean(rollout_pct)) if rollout_pct else None])
+                rollout_pct = []
+                if best is None or mean > best[0]:
+                    best = (mean, it, scores, copy.deepcopy(policy.state_dict()))
+                if on_iteration is not None:
+                    on_iteration(it, {"validation_mean": mean, "wall_s": round(time.perf_counter() - t0, 1)})
+            if k == steps:
+                break
+            if k > 0:
+                env.reset()
+            rollout = roll_out(policy, env, swash_index, config.winch.swash_limit)
+            loss, pct = outcome_loss(policy, rollout, first, phi, gamma, config.command_scale,
+                                     (config.obs_history - 1) * N_MEASUREMENTS)
+            rollout_pct.append(float(pct.mean()))
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        done += steps
     env.close()
     policy.load_state_dict(best[3])
     return {**asdict(c), "entropy": PATHWISE_ENTROPY, "seed": int(seed), "table": table, "iteration": best[1],

@@ -66,5 +66,6 @@ ahc-train:
   action_boost: {above: [0.05, 0.1], boost: [0.5, 1.0, 1.5, 2.0], episodes: 128, scored_s: 200.0}
   # Last, on the best checkpoint: 100 Adam steps along the gradient of the compensation metric
   # itself, through the nominal winch along rollouts of 16 draws of this mix, the boost included;
-  # the best of its 11 validations is kept (train/pathwise.py::PathwiseConfig has every setting).
-  pathwise: {iterations: 100, learning_rate: 3.0e-5}
+  # the best of its 11 validations is kept; since 0.16 50 more from that best at a third of the
+  # step, Adam restarted (refine_*), the best of all 16 kept (train/pathwise.py::PathwiseConfig).
+  pathwise: {iterations: 100, learning_rate: 3.0e-5, refine_iterations: 50, refine_learning_rate: 1.0e-5}
