@@ -254,9 +254,11 @@ def pathwise(model: Any, env_kwargs: dict[str, Any], spec: dict[str, Any], seed:
 
     ``validate(model)`` scores the actor (``{condition: %}``; the mean decides). Returns what the
     card records: the settings, each validation's mean (``table``: ``[iteration, mean %,
-    the rollouts' mean compensation since the last validation, %]``), the chosen iteration, its validation and the
-    wall time, s. Same seed, same result: the rollouts' draws are seeded from ``seed``
-    (:data:`PATHWISE_ENTROPY`), and nothing else is random.
+    the rollouts' mean compensation since the last validation, %]``; the second run's iterations
+    numbered on from the first's, its start not validated again), the chosen iteration, its
+    validation and the wall time, s. Same seed, same result: the rollouts' draws are seeded from
+    ``seed`` (:data:`PATHWISE_ENTROPY`; the second run's with ``spawn_key (seed, 1)``), and nothing
+    else is random.
     """
     from ahc_env.envs.config import AHCConfig
     from ahc_env.envs.core import N_MEASUREMENTS, observation_names
