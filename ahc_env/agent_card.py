@@ -171,8 +171,43 @@ class NormalizingPredictor:
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        return self.model.predict(self.normalize(np.asarray(observation, dtype=np.float32)), state=state,
-                                  episode_start=episode_start, deterministic=deterministic)
+        observation = self.normalize(np.asarray(observation, dtype=np.float32))
+        if state is None and deterministic and _plain_box_predict(self.model, observation):
+            return _box_predict(self.model.policy, observation), None
+        return self.model.predict(observation, state=state, episode_start=episode_start, deterministic=deterministic)
+
+
+def _plain_box_predict(model: Any, observation: np.ndarray) -> bool:
+    """Whether ``model.predict`` on ``observation`` is SB3's own ``BasePolicy.predict`` of a Box
+    action on one observation or a batch of them, which :func:`_box_predict` does as it does."""
+    from gymnasium import spaces
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.policies import BasePolicy
+
+    policy = getattr(model, "policy", None)
+    return (type(model).predict is BaseAlgorithm.predict and isinstance(policy, BasePolicy)
+            and type(policy).predict is BasePolicy.predict and isinstance(policy.action_space, spaces.Box)
+            and isinstance(policy.observation_space, spaces.Box) and observation.ndim in (1, 2)
+            and observation.shape[-1:] == policy.observation_space.shape)
+
+
+def _box_predict(policy: Any, observation: np.ndarray) -> np.ndarray:
+    """SB3's ``BasePolicy.predict(observation, deterministic=True)`` for a Box action, action for
+    action, without switching the policy's modules to evaluation on every call (a quarter of a
+    small network's step) when they are already there."""
+    import torch as th
+
+    if policy.training:
+        policy.set_training_mode(False)
+    with th.no_grad():
+        actions = policy._predict(th.as_tensor(observation.reshape((-1, *policy.observation_space.shape)),
+                                               device=policy.device), deterministic=True)
+    actions = actions.cpu().numpy().reshape((-1, *policy.action_space.shape))
+    if policy.squash_output:
+        actions = policy.unscale_action(actions)
+    else:
+        actions = np.clip(actions, policy.action_space.low, policy.action_space.high)
+    return actions if observation.ndim == 2 else actions.squeeze(axis=0)
 
 
 class NormalizedModel(NormalizingPredictor):

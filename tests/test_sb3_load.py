@@ -81,6 +81,28 @@ def test_plain_sb3_load_acts_exactly_as_the_project_loader(name):
             assert not (terminated or truncated), (label, step)
 
 
+@pytest.mark.parametrize("algo", [sb3.PPO, sb3.SAC])
+def test_the_loaders_step_is_sb3s_predict_action_for_action(algo):
+    """The project's predictor answers a Box action without SB3's per-call switch to evaluation
+    mode: the same actions as ``model.predict`` for one observation and a batch, from a policy
+    left in training mode, and SAC's squashed actions rescaled as SB3 rescales them."""
+    env = gym.make("AHC-v0", episode_s=5.0)
+    model = algo("MlpPolicy", env, seed=3, device="cpu", **({"learning_starts": 0} if algo is sb3.SAC else {}))
+    if algo is sb3.SAC:
+        assert model.policy.squash_output
+    predictor = agent_card.NormalizedModel(model, None, "fast")
+    rng = np.random.default_rng(0)
+    for shape in ((env.observation_space.shape[0],), (5, env.observation_space.shape[0])):
+        obs = rng.normal(0.0, 3.0, shape).astype(np.float32)
+        model.policy.set_training_mode(True)
+        ours, state = predictor.predict(obs)
+        assert state is None and not model.policy.training
+        theirs, _ = model.predict(obs, deterministic=True)
+        assert ours.shape == theirs.shape == (*shape[:-1], 1) and ours.dtype == theirs.dtype
+        assert np.array_equal(ours, theirs)
+        assert np.all(np.abs(ours) <= 1.0)
+
+
 def test_the_extractor_normalises_as_the_one_normaliser():
     space = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
     ex = SkipMlpExtractor(space, hidden=(4,))
