@@ -151,6 +151,7 @@ def test_the_boost_refuses_what_it_cannot_boost(tmp_path):
         boost_saved_agent(lone, {})
 
 
+@pytest.mark.slow  # about 35 s (five validations); the search and its tie rule stay in the default suite
 def test_ahc_train_boosts_its_agents_as_the_command_on_a_saved_agent_does(tmp_path):
     from train.action_boost import main as boost_main
     from train.cli import main

@@ -37,6 +37,7 @@ def _write(path: Path, spec: dict) -> Path:
     return path
 
 
+@pytest.mark.slow  # about 30 s with the local Ray start; the suite's budget
 def test_tiny_search_writes_a_zoo_config_that_ahc_train_reads(local_ray, tmp_path, monkeypatch):
     base = yaml.safe_load((Path(__file__).resolve().parents[1] / "train/hyperparams/ppo.yml").read_text())[ENV_ID]
     small = {**base, "n_envs": 2, "batch_size": 256}  # a 512-step rollout per update: a few updates per trial
@@ -82,6 +83,7 @@ def _params(path: Path) -> dict:
     return {k: v.numpy() for k, v in algo_class("ppo").load(path, device="cpu").policy.state_dict().items()}
 
 
+@pytest.mark.slow  # about 25 s; tests/test_ray.py keeps Ray's rows against local rows in the default suite
 def test_train_seeds_as_ray_tasks_name_each_agent_and_match_local(local_ray, tmp_path):
     common = ["--algo", "ppo", "--timesteps", "512", "--n-envs", "2", "--eval-scored-s", "2", "--eval-seeds", "1",
               "--quiet"]
