@@ -88,7 +88,7 @@ class PathwiseConfig:
         of the first, with Adam restarted and draws of their own; 0: none.
     refine_learning_rate : float
         Adam's step size in the second run: a smaller step settles where the first one's step
-        only wanders (README "Changed in 0.16").
+        only wanders (README "Added in 0.16", under "The outcome's gradient").
     """
 
     iterations: int = 100
