@@ -16,7 +16,8 @@ from ahc_env.envs.sb3 import make_sb3_vec_env
 from ahc_env.envs.vector import AHCVectorEnv
 from train.config import HYPERPARAMS_DIR, load_hyperparams, read_yaml
 from train.distill import actor_parameters
-from train.pathwise import check_pathwise, control_period_transitions, outcome_loss, pathwise, roll_out
+from train.pathwise import (check_pathwise, control_period_transitions, fit_linear_head, head_sensitivity,
+                            outcome_loss, pathwise, roll_out)
 from train.train import VALIDATION_SEAS, new_model
 
 #: A calm sea, short episodes: no end stop is reached, so the linearised closed loop is the env's.
@@ -173,11 +174,94 @@ def test_the_refinement_starts_from_the_best_and_equals_refining_the_saved_resul
     assert np.array_equal(th.cat([p.detach().flatten() for p in split.policy.parameters()]).numpy(), weights)
 
 
+
+def test_the_heads_sensitivity_is_the_envs_own_change_and_its_fit_lowers_the_loss():
+    """In a calm sea the loop stays linear, so moving the linear head's weights by ``dw`` moves the
+    true payload error by ``G dw`` (:func:`head_sensitivity`), as the env's own rollout with the
+    moved head shows (to 5e-3 of the largest change; measured 8e-4: the env's exact winch against
+    the nominal one the tangent runs on); and the Gauss-Newton step of
+    :func:`fit_linear_head` lowers the summed rms ratio on the env's rollout as it predicts."""
+    model, kwargs = warm_model(CALM, seed=1, gain=0.8)
+    config = AHCConfig.from_kwargs(**kwargs)
+    phi, gam = control_period_transitions(config)
+    first = int(round(5.0 / config.control_dt))
+    seeds = [21, 22, 23]
+    r0, _ = _score(model, kwargs, seeds)
+    sens, linear, x = head_sensitivity(model.policy, r0, phi, gam, config.command_scale, 0)
+    assert linear.all() and sens.shape == r0.obs.shape and x.shape == (r0.obs.shape[0] * 3, r0.obs.shape[2])
+    head = model.policy.action_net
+    start = head.weight.detach().clone()
+
+    def moved(dw):
+        with th.no_grad():
+            head.weight.copy_(start)
+            head.weight[0, :dw.size] += th.as_tensor(dw, dtype=head.weight.dtype)
+        return _score(model, kwargs, seeds)[0]
+
+    dw = 1e-5 * np.random.default_rng(0).standard_normal(sens.shape[2])
+    change = moved(dw).error_m - r0.error_m
+    predicted = sens @ dw
+    assert np.abs(change).max() > 1e-5
+    assert np.abs(change - predicted).max() <= 5e-3 * np.abs(change).max()
+
+    def loss(r):
+        e, z = r.error_m[first:], r.heave_m[first:]
+        return float(np.sum(np.sqrt(np.mean(e ** 2, 0)) / np.sqrt(np.mean(z ** 2, 0))))
+
+    fit = fit_linear_head(sens[first:], r0.error_m[first:], r0.heave_m[first:], x, trust=0.1)
+    e_model = r0.error_m[first:] + sens[first:] @ fit
+    predicted_loss = float(np.sum(np.sqrt(np.mean(e_model ** 2, 0)) / np.sqrt(np.mean(r0.heave_m[first:] ** 2, 0))))
+    after = loss(moved(fit))
+    assert after < 0.1 * loss(r0)  # the detuned head's loss falls (measured 0.132 -> 0.0081, 0.0094 predicted)
+    assert abs(after - predicted_loss) <= 0.05 * (loss(r0) - predicted_loss)
+    firmer = fit_linear_head(sens[first:], r0.error_m[first:], r0.heave_m[first:], x, trust=1.0)
+    assert np.sqrt(firmer @ (x.T @ x) @ firmer) < np.sqrt(fit @ (x.T @ x) @ fit)  # more trust, a smaller step
+
+
+def test_the_linear_fit_keeps_its_best_candidate_only_where_it_validates_higher():
+    """The stage's last step (``linear_fit_draws``): each trust weight is one candidate from the best
+    actor, validated; the best is kept where it beats that actor, otherwise the actor is kept
+    as it was. Same seed, same result. (On these three draws trust 1e-3 destabilises the loop:
+    the step is first-order, and the validation is what rejects it.)"""
+    spec = check_pathwise({"iterations": 0, "n_envs": 3, "scored_from_s": 5.0, "linear_fit_draws": 3,
+                           "linear_fit_trust": [1.0, 1e-3]}, "test")
+    runs = []
+    for _ in range(2):
+        model, kwargs = warm_model(CALM, seed=1, gain=0.8)
+        validate = _cheap_validation(kwargs)
+        start = validate(model)["calm"]
+        found = pathwise(model, kwargs, spec, seed=5, validate=validate)
+        runs.append((found, _weights(model)))
+    (found, weights), (again, weights_again) = runs
+    assert found["linear_fit"] == again["linear_fit"] and np.array_equal(weights, weights_again)
+    fit = found["linear_fit"]
+    assert fit["linear_draws"] == 3 and [row[0] for row in fit["table"]] == [1.0, 1e-3]
+    best = max(fit["table"], key=lambda row: row[1])
+    assert best[1] > start + 0.5 and fit["kept"] == best[0]
+    assert validate(model)["calm"] == best[1] == max(found["validation"].values())
+
+    model, _ = warm_model(CALM, seed=1, gain=0.8)
+    before = _weights(model)
+
+    def only_the_start_scores(m):  # every candidate validates below the actor it started from
+        return {"calm": 0.0 if np.array_equal(_weights(m), before) else -1.0}
+
+    worse = pathwise(model, kwargs, spec, seed=5, validate=only_the_start_scores)
+    assert worse["linear_fit"]["kept"] is None and len(worse["linear_fit"]["table"]) == 2
+    assert np.array_equal(_weights(model), before)
+
+
+def _weights(model):
+    return th.cat([p.detach().flatten() for p in model.policy.parameters()]).numpy()
+
 @pytest.mark.parametrize("value, match", [
     ({"iterations": -1}, "iterations must be a whole number >= 0"),
     ({"learning_rate": 0.0}, r"learning_rate must be a real number in \(0, 1\]"),
     ({"refine_iterations": 2.5}, "refine_iterations must be a whole number >= 0"),
     ({"refine_learning_rate": 2.0}, r"refine_learning_rate must be a real number in \(0, 1\]"),
+    ({"linear_fit_draws": -1}, "linear_fit_draws must be a whole number >= 0"),
+    ({"linear_fit_trust": []}, "linear_fit_trust must list at least one value"),
+    ({"linear_fit_trust": [1e-2, 0.0]}, r"linear_fit_trust must be a real number in \(0, 1e\+06\], got 0.0"),
     ({"window_s": 5}, "unknown key 'window_s'"),
     ([1, 2], "must be a mapping"),
 ])

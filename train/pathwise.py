@@ -32,6 +32,12 @@ best is kept, as ``ahc-train`` keeps its best checkpoint. A second run at a smal
 at the first run's step the validation only wanders once the stage has come near its optimum
 (0.14 found more steps and a larger one gave nothing), and a smaller one settles there.
 
+Last, optionally (``linear_fit_draws``; 0.17), a Gauss-Newton step on the linear head alone: on
+draws where the closed loop stays linear, the loss's quadratic model in the head's weights on
+the normalised observation is solved with a trust penalty (:func:`fit_linear_head`), for each
+of ``linear_fit_trust``; a candidate is kept only where it validates above the best actor. It is
+not in the shipped config: README "Tried in 0.17" has what it did.
+
 The draws come from a seed space of their own (:data:`PATHWISE_ENTROPY`), disjoint from the
 validation, selection and evaluation seeds. The stage needs a PPO agent whose policy normalises
 its own observations (``obs_scaling: physical``) and one frame of observation (``obs_history``
@@ -64,6 +70,8 @@ import torch as th
 #: Entropy of the rollouts' draws (sub-env ``i`` of training seed ``s`` is first reset with
 #: ``SeedSequence(PATHWISE_ENTROPY, spawn_key=(s,)).generate_state(n_envs)[i]``).
 PATHWISE_ENTROPY = 0x9A7F
+#: Draws of the linear fit rolled out together (the env's memory cap is per batch).
+LINEAR_FIT_CHUNK = 64
 
 
 @dataclass(frozen=True)
@@ -89,6 +97,13 @@ class PathwiseConfig:
     refine_learning_rate : float
         Adam's step size in the second run: a smaller step settles where the first one's step
         only wanders (README "Added in 0.16", under "The outcome's gradient").
+    linear_fit_draws : int
+        Draws of the training mix for the linear head's Gauss-Newton step, last, on the best
+        actor (:func:`fit_linear_head`; 0.17); 0: none.
+    linear_fit_trust : tuple of float
+        The step's trust weights (each one candidate, validated; the best is kept only where it
+        validates above the actor before it): the penalty on the change of the head's action,
+        relative to the fit's curvature. Smaller moves the law further.
     """
 
     iterations: int = 100
@@ -98,6 +113,8 @@ class PathwiseConfig:
     validate_every: int = 10
     refine_iterations: int = 0
     refine_learning_rate: float = 1e-5
+    linear_fit_draws: int = 0
+    linear_fit_trust: tuple[float, ...] = (1e-2,)
 
 
 def check_pathwise(value: Any, who: str) -> dict[str, Any]:
@@ -106,8 +123,14 @@ def check_pathwise(value: Any, who: str) -> dict[str, Any]:
     from train.config import real_in, settings_with_defaults, whole_number
 
     out = settings_with_defaults(value, PathwiseConfig(), who)
-    for key, low in (("iterations", 0), ("n_envs", 1), ("validate_every", 1), ("refine_iterations", 0)):
+    for key, low in (("iterations", 0), ("n_envs", 1), ("validate_every", 1), ("refine_iterations", 0),
+                     ("linear_fit_draws", 0)):
         out[key] = whole_number(f"{who}.{key}", out[key], low)
+    trust = out["linear_fit_trust"]
+    trust = list(trust) if isinstance(trust, (list, tuple)) else [trust]
+    if not trust:
+        raise ValueError(f"{who}.linear_fit_trust must list at least one value")
+    out["linear_fit_trust"] = [real_in(f"{who}.linear_fit_trust", v, 0.0, 1e6, "(]") for v in trust]
     for key in ("learning_rate", "refine_learning_rate"):
         out[key] = real_in(f"{who}.{key}", out[key], 0.0, 1.0, "(]")
     out["scored_from_s"] = real_in(f"{who}.scored_from_s", out["scored_from_s"], 0.0, 1e5, "[)")
@@ -215,8 +238,6 @@ def outcome_loss(policy: Any, rollout: Rollout, first: int, phi: np.ndarray, gam
     the actor at every step (tested against finite differences of the env's score), in two batched
     passes of the actor instead of one per control period.
     """
-    from ahc_env.envs.core import N_MEASUREMENTS, measurement_state_jacobian
-
     steps, n, size = rollout.obs.shape
     e, z = rollout.error_m[first:], rollout.heave_m[first:]
     rms_e = np.sqrt(np.mean(e ** 2, axis=0))
@@ -224,16 +245,7 @@ def outcome_loss(policy: Any, rollout: Rollout, first: int, phi: np.ndarray, gam
     pct = 100.0 * (1.0 - rms_e / rms_z)
     # d(rms_e / rms_z) = sum_k e_k de_k / (rms_e rms_z K)
     weight = 1.0 / (np.maximum(rms_e, 1e-12) * rms_z * e.shape[0])
-    obs = th.as_tensor(rollout.obs.reshape(steps * n, size)).requires_grad_(True)
-    action = deterministic_action(policy, obs)
-    (k_obs,) = th.autograd.grad(action.sum(), obs, retain_graph=True)  # each row its own action's gradient
-    jac = np.zeros((n, size, 4))
-    for i in range(n):
-        jac[i, newest:newest + N_MEASUREMENTS] = measurement_state_jacobian(rollout.rope_speed_m_s[i])
-    k_state = np.einsum("kid,idj->kij", k_obs.numpy().reshape(steps, n, size).astype(np.float64), jac)
-    unclipped = (np.abs(action.detach().numpy()) < 1.0).reshape(steps, n)
-    held = (rollout.modes == 2).astype(np.int64)
-    keep = np.where((rollout.modes > 0)[..., None], [0.0, 1.0, 1.0, 1.0], 1.0)  # P_k's diagonal
+    action, k_state, unclipped, held, keep = linearised_loop(policy, rollout, newest)
     mu = np.zeros((steps, n))
     lam = np.zeros((n, 4))  # dL/d dx_k+1
     for k in range(steps - 1, -1, -1):
@@ -246,6 +258,114 @@ def outcome_loss(policy: Any, rollout: Rollout, first: int, phi: np.ndarray, gam
     return loss, pct
 
 
+def linearised_loop(policy: Any, rollout: Rollout, newest: int) -> tuple[th.Tensor, np.ndarray, np.ndarray,
+                                                                              np.ndarray, np.ndarray]:
+    """The closed loop along ``rollout`` linearised (:func:`outcome_loss`'s Notes): the actions
+    (a tensor on the graph of ``policy``'s parameters, (steps * n,)), ``K_k J`` (steps, n, 4),
+    the mask ``m_k`` of unclipped actions, the stop-held periods (the index into ``phi`` and
+    ``gamma``) and ``P_k``'s diagonal (steps, n, 4)."""
+    from ahc_env.envs.core import N_MEASUREMENTS, measurement_state_jacobian
+
+    steps, n, size = rollout.obs.shape
+    obs = th.as_tensor(rollout.obs.reshape(steps * n, size)).requires_grad_(True)
+    action = deterministic_action(policy, obs)
+    (k_obs,) = th.autograd.grad(action.sum(), obs, retain_graph=True)  # each row its own action's gradient
+    jac = np.zeros((n, size, 4))
+    for i in range(n):
+        jac[i, newest:newest + N_MEASUREMENTS] = measurement_state_jacobian(rollout.rope_speed_m_s[i])
+    k_state = np.einsum("kid,idj->kij", k_obs.numpy().reshape(steps, n, size).astype(np.float64), jac)
+    unclipped = (np.abs(action.detach().numpy()) < 1.0).reshape(steps, n)
+    held = (rollout.modes == 2).astype(np.int64)
+    keep = np.where((rollout.modes > 0)[..., None], [0.0, 1.0, 1.0, 1.0], 1.0)
+    return action, k_state, unclipped, held, keep
+
+
+def head_sensitivity(policy: Any, rollout: Rollout, phi: np.ndarray, gamma: np.ndarray, command_scale: float,
+                     newest: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """How the true payload error along ``rollout`` moves with the weights ``w`` that the actor's
+    linear head puts on the normalised observation (the skip of
+    :class:`~train.policies.SkipMlpExtractor`): ``G`` (steps, n, size) with ``de_k = G_k dw``,
+    the draws on which the loop stayed linear (no stop reached, no action clipped, none past the
+    action boost's knee; (n,) bool), and the normalised observations (steps * n, size), whose
+    products with ``dw`` are the change of the head's action.
+
+    The tangent of :func:`outcome_loss` run forwards, one direction per weight::
+
+        S_k+1 = P_k (Phi_k S_k + Gamma_k s m_k (K_k J S_k + b_k x_k')),   G_k = S_k+1[payload]
+
+    ``b_k`` the boost's slope, ``x_k`` the normalised observation: the error's derivative in
+    ``dw``. On the linear draws it is the nominal winch's linear loop's, with no stop's switching
+    to hold; the outcome is still not affine in ``dw`` (a feedback gain's effect is not).
+    """
+    from train.policies import normalizing_extractors
+
+    steps, n, size = rollout.obs.shape
+    _, k_state, unclipped, held, keep = linearised_loop(policy, rollout, newest)
+    obs = th.as_tensor(rollout.obs.reshape(steps * n, size))
+    extractor = normalizing_extractors(policy)[0]
+    with th.no_grad():
+        x = extractor.normalize(obs).double().numpy()
+        head = policy.action_net(policy.pi_features_extractor(obs.float()))[:, 0].double().numpy()
+    above, boost = getattr(policy, "boost_above", np.inf), getattr(policy, "boost", 0.0)
+    past_knee = (np.abs(head) > above).reshape(steps, n) if boost else np.zeros((steps, n), dtype=bool)
+    drive = ((1.0 + boost * past_knee)[..., None] * x.reshape(steps, n, size))
+    sens = np.zeros((n, 4, size))
+    out = np.empty((steps, n, size))
+    for k in range(steps):
+        da = np.einsum("ij,ijd->id", k_state[k], sens) + drive[k]
+        sens = keep[k][:, :, None] * (np.einsum("ijl,ild->ijd", phi[held[k]], sens)
+                                      + gamma[held[k]][:, :, None] * (command_scale * unclipped[k])[:, None, None]
+                                      * da[:, None, :])
+        out[k] = sens[:, 3, :]
+    linear = (rollout.modes.max(axis=0) == 0) & unclipped.all(axis=0) & ~past_knee.any(axis=0)
+    return out, linear, x
+
+
+def fit_linear_head(sens: np.ndarray, error_m: np.ndarray, heave_m: np.ndarray, x: np.ndarray,
+                    trust: float, sweeps: int = 20) -> np.ndarray:
+    """The change ``dw`` of the linear head's weights that minimises the draws' summed ``rms(e) /
+    rms(z)`` (the stage's loss) with ``e = e0 + G dw`` affine, plus a trust penalty on the
+    change of the head's action over the observations ``x``::
+
+        min  sum_i rms(e_i) / rms(z_i)  +  trust * c * dw' (x'x / N) dw
+
+    Parameters
+    ----------
+    sens : ndarray, (steps, n, size)
+        ``G`` of :func:`head_sensitivity`, over the scored periods of the draws fitted.
+    error_m, heave_m : ndarray, (steps, n)
+        Their true payload error and net heave, m.
+    x : ndarray, (N, size)
+        Normalised observations the action's change is measured on.
+    trust : float
+        The penalty's weight, relative to the loss's curvature (``c`` is the trace ratio of the
+        two quadratic forms in each sweep, as Levenberg-Marquardt scales its damping), > 0.
+    sweeps : int
+        Reweighted least-squares sweeps (each solves the loss's Gauss-Newton model at the last
+        ``dw``; the loss is convex in ``dw``).
+
+    Why: where the closed loop stays linear, its error is smooth in the head's weights and the
+    loss's Gauss-Newton model over many draws is solved in one step, where Adam's noisy steps at
+    a rate that stays stable elsewhere only approach its optimum. The model is first-order (a
+    feedback gain's effect on the loop is not affine), so the trust penalty keeps the step
+    small, most of all where the draws do not pin it down (the preview's 24 inputs are nearly
+    collinear); each candidate is validated before it is kept (:func:`pathwise`).
+    """
+    e0 = error_m.T  # (n, steps)
+    g = sens.transpose(1, 0, 2)  # (n, steps, size)
+    rms_z = np.sqrt(np.mean(heave_m ** 2, axis=0))
+    metric = x.T @ x / x.shape[0]
+    dw = np.zeros(sens.shape[2])
+    for _ in range(sweeps):
+        rms_e = np.sqrt(np.mean((e0 + g @ dw) ** 2, axis=1))
+        w = 1.0 / (np.maximum(rms_e, 1e-12) * rms_z * e0.shape[1])
+        curvature = np.einsum("ikd,ike,i->de", g, g, w)
+        scale = np.trace(curvature) / max(np.trace(metric), 1e-300)
+        # least squares: an input the draws never move (a setpoint held at 0) gets no weight change
+        dw = -np.linalg.lstsq(curvature + trust * scale * metric, np.einsum("ikd,ik,i->d", g, e0, w), rcond=None)[0]
+    return dw
+
+
 def pathwise(model: Any, env_kwargs: dict[str, Any], spec: dict[str, Any], seed: int,
              validate: Callable[[Any], dict[str, float]],
              on_iteration: Callable[[int, dict[str, Any]], None] | None = None) -> dict[str, Any]:
@@ -256,9 +376,11 @@ def pathwise(model: Any, env_kwargs: dict[str, Any], spec: dict[str, Any], seed:
     card records: the settings, each validation's mean (``table``: ``[iteration, mean %,
     the rollouts' mean compensation since the last validation, %]``; the second run's iterations
     numbered on from the first's, its start not validated again), the chosen iteration, its
-    validation and the wall time, s. Same seed, same result: the rollouts' draws are seeded from
-    ``seed`` (:data:`PATHWISE_ENTROPY`; the second run's with ``spawn_key (seed, 1)``), and nothing
-    else is random.
+    validation (the kept actor's), the linear fit's record (``linear_fit``: the draws on which the
+    loop stayed linear, ``table`` ``[trust, mean %]``, the trust kept or None; None without the
+    fit) and the wall time, s. Same seed, same result: the rollouts' draws are seeded from
+    ``seed`` (:data:`PATHWISE_ENTROPY`; the second run's with ``spawn_key (seed, 1)``, the linear
+    fit's with ``(seed, 2)``), and nothing else is random.
     """
     from ahc_env.envs.config import AHCConfig
     from ahc_env.envs.core import N_MEASUREMENTS, observation_names
@@ -318,8 +440,47 @@ def pathwise(model: Any, env_kwargs: dict[str, Any], spec: dict[str, Any], seed:
         done += steps
     env.close()
     policy.load_state_dict(best[3])
+    linear_fit = None
+    if c.linear_fit_draws:
+        draw_seeds = [int(s) for s in np.random.SeedSequence(PATHWISE_ENTROPY, spawn_key=(int(seed), 2))
+                      .generate_state(c.linear_fit_draws)]
+        sens, error, heave, xs = [], [], [], []
+        n_linear = 0
+        for chunk in range(0, len(draw_seeds), LINEAR_FIT_CHUNK):  # the envs' memory caps one batch
+            batch = draw_seeds[chunk:chunk + LINEAR_FIT_CHUNK]
+            fit_env = AHCVectorEnv(num_envs=len(batch), **env_kwargs)
+            fit_env.reset(seed=batch)
+            rollout = roll_out(policy, fit_env, swash_index, config.winch.swash_limit)
+            fit_env.close()
+            g, linear, x = head_sensitivity(policy, rollout, phi, gamma, config.command_scale,
+                                            (config.obs_history - 1) * N_MEASUREMENTS)
+            sens.append(g[first:, linear])
+            error.append(rollout.error_m[first:, linear])
+            heave.append(rollout.heave_m[first:, linear])
+            xs.append(x)
+            n_linear += int(linear.sum())
+        sens, error, heave = (np.concatenate(a, axis=1) for a in (sens, error, heave))
+        x = np.concatenate(xs)
+        head = policy.action_net
+        start = head.weight.detach().clone()
+        rows, kept = [], None
+        for trust in (c.linear_fit_trust if n_linear else ()):
+            dw = fit_linear_head(sens, error, heave, x, trust)
+            with th.no_grad():
+                head.weight.copy_(start)
+                head.weight[0, :dw.size] += th.as_tensor(dw, dtype=head.weight.dtype)
+            scores = validate(model)
+            mean = float(np.mean(list(scores.values())))
+            rows.append([float(trust), mean])
+            if mean > best[0]:
+                best, kept = (mean, best[1], scores, copy.deepcopy(policy.state_dict())), float(trust)
+            if on_iteration is not None:
+                on_iteration(done, {"validation_mean": mean, "wall_s": round(time.perf_counter() - t0, 1),
+                                    "linear_fit_trust": float(trust)})
+        policy.load_state_dict(best[3])
+        linear_fit = {"linear_draws": n_linear, "table": rows, "kept": kept}
     return {**asdict(c), "entropy": PATHWISE_ENTROPY, "seed": int(seed), "table": table, "iteration": best[1],
-            "validation": best[2], "wall_s": round(time.perf_counter() - t0, 1)}
+            "validation": best[2], "linear_fit": linear_fit, "wall_s": round(time.perf_counter() - t0, 1)}
 
 
 def pathwise_saved_agent(src: str | Path, settings: dict[str, Any], dest: str | Path | None = None, seed: int = 0,
@@ -340,7 +501,9 @@ def pathwise_saved_agent(src: str | Path, settings: dict[str, Any], dest: str | 
 
     def report(it: int, info: dict[str, Any]) -> None:
         if verbose:
-            print(f"[pathwise] iteration {it}: validation mean {info['validation_mean']:.3f} %, {info['wall_s']:.0f} s",
+            step = (f"linear fit, trust {info['linear_fit_trust']:g}" if "linear_fit_trust" in info
+                    else f"iteration {it}")
+            print(f"[pathwise] {step}: validation mean {info['validation_mean']:.3f} %, {info['wall_s']:.0f} s",
                   flush=True)
 
     found = pathwise(model, env_kwargs, check_pathwise(settings, "pathwise"), seed,
@@ -359,7 +522,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", required=True, help="where to write the result (a .zip path; its card beside it)")
     defaults = PathwiseConfig()
     for field, value in asdict(defaults).items():
-        parser.add_argument(f"--{field.replace('_', '-')}", type=type(value), default=value)
+        if isinstance(value, tuple):
+            parser.add_argument(f"--{field.replace('_', '-')}", type=float, nargs="+", default=list(value))
+        else:
+            parser.add_argument(f"--{field.replace('_', '-')}", type=type(value), default=value)
     parser.add_argument("--seed", type=int, default=0, help="seeds the rollouts' draws")
     parser.add_argument("--eval-seeds", type=int, default=2, help="validation episodes per condition (as ahc-train's)")
     parser.add_argument("--eval-scored-s", type=float, default=100.0, help="validation seconds scored (as ahc-train's)")
@@ -382,8 +548,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 __all__ = ["PATHWISE_ENTROPY", "PathwiseConfig", "Rollout", "check_pathwise", "control_period_transitions",
-           "deterministic_action",
-           "outcome_loss", "pathwise", "pathwise_saved_agent", "roll_out"]
+           "deterministic_action", "fit_linear_head", "head_sensitivity", "linearised_loop", "outcome_loss", "pathwise",
+           "pathwise_saved_agent", "roll_out"]
 
 
 if __name__ == "__main__":
