@@ -176,7 +176,7 @@ def test_the_refinement_starts_from_the_best_and_equals_refining_the_saved_resul
 
 
 def test_the_heads_sensitivity_is_the_envs_own_change_and_its_fit_lowers_the_loss():
-    """In a calm sea the loop stays linear, so moving the linear head's weights by ``dw`` moves the
+    """In a calm sea (no stop reached), moving the linear head's weights by ``dw`` moves the
     true payload error by ``G dw`` (:func:`head_sensitivity`), as the env's own rollout with the
     moved head shows (to 5e-3 of the largest change; measured 8e-4: the env's exact winch against
     the nominal one the tangent runs on); and the Gauss-Newton step of
@@ -187,8 +187,8 @@ def test_the_heads_sensitivity_is_the_envs_own_change_and_its_fit_lowers_the_los
     first = int(round(5.0 / config.control_dt))
     seeds = [21, 22, 23]
     r0, _ = _score(model, kwargs, seeds)
-    sens, linear, x = head_sensitivity(model.policy, r0, phi, gam, config.command_scale, 0)
-    assert linear.all() and sens.shape == r0.obs.shape and x.shape == (r0.obs.shape[0] * 3, r0.obs.shape[2])
+    sens, x = head_sensitivity(model.policy, r0, phi, gam, config.command_scale, 0)
+    assert r0.modes.max() == 0 and sens.shape == r0.obs.shape and x.shape == (r0.obs.shape[0] * 3, r0.obs.shape[2])
     head = model.policy.action_net
     start = head.weight.detach().clone()
 
@@ -235,7 +235,7 @@ def test_the_linear_fit_keeps_its_best_candidate_only_where_it_validates_higher(
     (found, weights), (again, weights_again) = runs
     assert found["linear_fit"] == again["linear_fit"] and np.array_equal(weights, weights_again)
     fit = found["linear_fit"]
-    assert fit["linear_draws"] == 3 and [row[0] for row in fit["table"]] == [1.0, 1e-3]
+    assert [row[0] for row in fit["table"]] == [1.0, 1e-3]
     best = max(fit["table"], key=lambda row: row[1])
     assert best[1] > start + 0.5 and fit["kept"] == best[0]
     assert validate(model)["calm"] == best[1] == max(found["validation"].values())

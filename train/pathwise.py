@@ -32,11 +32,11 @@ best is kept, as ``ahc-train`` keeps its best checkpoint. A second run at a smal
 at the first run's step the validation only wanders once the stage has come near its optimum
 (0.14 found more steps and a larger one gave nothing), and a smaller one settles there.
 
-Last, optionally (``linear_fit_draws``; 0.17), a Gauss-Newton step on the linear head alone: on
-draws where the closed loop stays linear, the loss's quadratic model in the head's weights on
-the normalised observation is solved with a trust penalty (:func:`fit_linear_head`), for each
-of ``linear_fit_trust``; a candidate is kept only where it validates above the best actor. It is
-not in the shipped config: README "Tried in 0.17" has what it did.
+Last (``linear_fit_draws``; 0.17), a Gauss-Newton step of the same loss on the actor's linear
+head alone: on draws of their own, the loss's Gauss-Newton model in the weights the head puts on
+the normalised observation (the tangent run forwards, :func:`head_sensitivity`) is minimised with
+a trust penalty (:func:`fit_linear_head`), once for each of ``linear_fit_trust``; a candidate is
+kept only where it validates above the best actor.
 
 The draws come from a seed space of their own (:data:`PATHWISE_ENTROPY`), disjoint from the
 validation, selection and evaluation seeds. The stage needs a PPO agent whose policy normalises
@@ -99,7 +99,8 @@ class PathwiseConfig:
         only wanders (README "Added in 0.16", under "The outcome's gradient").
     linear_fit_draws : int
         Draws of the training mix for the linear head's Gauss-Newton step, last, on the best
-        actor (:func:`fit_linear_head`; 0.17); 0: none.
+        actor (:func:`fit_linear_head`; 0.17, README "Added in 0.17", under "The outcome's
+        gradient"); 0: none.
     linear_fit_trust : tuple of float
         The step's trust weights (each one candidate, validated; the best is kept only where it
         validates above the actor before it): the penalty on the change of the head's action,
@@ -285,17 +286,16 @@ def head_sensitivity(policy: Any, rollout: Rollout, phi: np.ndarray, gamma: np.n
     """How the true payload error along ``rollout`` moves with the weights ``w`` that the actor's
     linear head puts on the normalised observation (the skip of
     :class:`~train.policies.SkipMlpExtractor`): ``G`` (steps, n, size) with ``de_k = G_k dw``,
-    the draws on which the loop stayed linear (no stop reached, no action clipped, none past the
-    action boost's knee; (n,) bool), and the normalised observations (steps * n, size), whose
-    products with ``dw`` are the change of the head's action.
+    and the normalised observations (steps * n, size), whose products with ``dw`` are the change
+    of the head's action.
 
     The tangent of :func:`outcome_loss` run forwards, one direction per weight::
 
         S_k+1 = P_k (Phi_k S_k + Gamma_k s m_k (K_k J S_k + b_k x_k')),   G_k = S_k+1[payload]
 
     ``b_k`` the boost's slope, ``x_k`` the normalised observation: the error's derivative in
-    ``dw``. On the linear draws it is the nominal winch's linear loop's, with no stop's switching
-    to hold; the outcome is still not affine in ``dw`` (a feedback gain's effect is not).
+    ``dw``, the stops' switching instants held as :func:`outcome_loss` holds them. The outcome is
+    not affine in ``dw`` (a feedback gain's effect is not, nor a stop's timing).
     """
     from train.policies import normalizing_extractors
 
@@ -317,8 +317,7 @@ def head_sensitivity(policy: Any, rollout: Rollout, phi: np.ndarray, gamma: np.n
                                       + gamma[held[k]][:, :, None] * (command_scale * unclipped[k])[:, None, None]
                                       * da[:, None, :])
         out[k] = sens[:, 3, :]
-    linear = (rollout.modes.max(axis=0) == 0) & unclipped.all(axis=0) & ~past_knee.any(axis=0)
-    return out, linear, x
+    return out, x
 
 
 def fit_linear_head(sens: np.ndarray, error_m: np.ndarray, heave_m: np.ndarray, x: np.ndarray,
@@ -344,12 +343,12 @@ def fit_linear_head(sens: np.ndarray, error_m: np.ndarray, heave_m: np.ndarray, 
         Reweighted least-squares sweeps (each solves the loss's Gauss-Newton model at the last
         ``dw``; the loss is convex in ``dw``).
 
-    Why: where the closed loop stays linear, its error is smooth in the head's weights and the
-    loss's Gauss-Newton model over many draws is solved in one step, where Adam's noisy steps at
-    a rate that stays stable elsewhere only approach its optimum. The model is first-order (a
-    feedback gain's effect on the loop is not affine), so the trust penalty keeps the step
-    small, most of all where the draws do not pin it down (the preview's 24 inputs are nearly
-    collinear); each candidate is validated before it is kept (:func:`pathwise`).
+    Why: Adam's steps on 16 draws at a time come near the loss's optimum and then wander (README
+    "Added in 0.16"); on many draws at once the loss's Gauss-Newton model in the head's weights
+    is minimised in one solve. The model is first-order (a feedback gain's effect on the loop is
+    not affine), so the trust penalty keeps the step small, most of all where the draws do not
+    pin it down (the preview's 24 inputs are nearly collinear); each candidate is validated
+    before it is kept (:func:`pathwise`).
     """
     e0 = error_m.T  # (n, steps)
     g = sens.transpose(1, 0, 2)  # (n, steps, size)
@@ -376,9 +375,8 @@ def pathwise(model: Any, env_kwargs: dict[str, Any], spec: dict[str, Any], seed:
     card records: the settings, each validation's mean (``table``: ``[iteration, mean %,
     the rollouts' mean compensation since the last validation, %]``; the second run's iterations
     numbered on from the first's, its start not validated again), the chosen iteration, its
-    validation (the kept actor's), the linear fit's record (``linear_fit``: the draws on which the
-    loop stayed linear, ``table`` ``[trust, mean %]``, the trust kept or None; None without the
-    fit) and the wall time, s. Same seed, same result: the rollouts' draws are seeded from
+    validation (the kept actor's), the linear fit's record (``linear_fit``: ``table`` ``[trust,
+    mean %]``, the trust kept or None; None without the fit) and the wall time, s. Same seed, same result: the rollouts' draws are seeded from
     ``seed`` (:data:`PATHWISE_ENTROPY`; the second run's with ``spawn_key (seed, 1)``, the linear
     fit's with ``(seed, 2)``), and nothing else is random.
     """
@@ -445,26 +443,24 @@ def pathwise(model: Any, env_kwargs: dict[str, Any], spec: dict[str, Any], seed:
         draw_seeds = [int(s) for s in np.random.SeedSequence(PATHWISE_ENTROPY, spawn_key=(int(seed), 2))
                       .generate_state(c.linear_fit_draws)]
         sens, error, heave, xs = [], [], [], []
-        n_linear = 0
         for chunk in range(0, len(draw_seeds), LINEAR_FIT_CHUNK):  # the envs' memory caps one batch
             batch = draw_seeds[chunk:chunk + LINEAR_FIT_CHUNK]
             fit_env = AHCVectorEnv(num_envs=len(batch), **env_kwargs)
             fit_env.reset(seed=batch)
             rollout = roll_out(policy, fit_env, swash_index, config.winch.swash_limit)
             fit_env.close()
-            g, linear, x = head_sensitivity(policy, rollout, phi, gamma, config.command_scale,
-                                            (config.obs_history - 1) * N_MEASUREMENTS)
-            sens.append(g[first:, linear])
-            error.append(rollout.error_m[first:, linear])
-            heave.append(rollout.heave_m[first:, linear])
+            g, x = head_sensitivity(policy, rollout, phi, gamma, config.command_scale,
+                                    (config.obs_history - 1) * N_MEASUREMENTS)
+            sens.append(g[first:])
+            error.append(rollout.error_m[first:])
+            heave.append(rollout.heave_m[first:])
             xs.append(x)
-            n_linear += int(linear.sum())
         sens, error, heave = (np.concatenate(a, axis=1) for a in (sens, error, heave))
         x = np.concatenate(xs)
         head = policy.action_net
         start = head.weight.detach().clone()
         rows, kept = [], None
-        for trust in (c.linear_fit_trust if n_linear else ()):
+        for trust in c.linear_fit_trust:
             dw = fit_linear_head(sens, error, heave, x, trust)
             with th.no_grad():
                 head.weight.copy_(start)
@@ -478,7 +474,7 @@ def pathwise(model: Any, env_kwargs: dict[str, Any], spec: dict[str, Any], seed:
                 on_iteration(done, {"validation_mean": mean, "wall_s": round(time.perf_counter() - t0, 1),
                                     "linear_fit_trust": float(trust)})
         policy.load_state_dict(best[3])
-        linear_fit = {"linear_draws": n_linear, "table": rows, "kept": kept}
+        linear_fit = {"table": rows, "kept": kept}
     return {**asdict(c), "entropy": PATHWISE_ENTROPY, "seed": int(seed), "table": table, "iteration": best[1],
             "validation": best[2], "linear_fit": linear_fit, "wall_s": round(time.perf_counter() - t0, 1)}
 

@@ -68,5 +68,8 @@ ahc-train:
   # Last, on the best checkpoint: 100 Adam steps along the gradient of the compensation metric
   # itself, through the nominal winch along rollouts of 16 draws of this mix, the boost included;
   # the best of its 11 validations is kept; since 0.16 50 more from that best at a third of the
-  # step, Adam restarted (refine_*), the best of all 16 kept (train/pathwise.py::PathwiseConfig).
-  pathwise: {iterations: 100, learning_rate: 3.0e-5, refine_iterations: 50, refine_learning_rate: 1.0e-5}
+  # step, Adam restarted (refine_*), the best of all 16 kept; since 0.17 a Gauss-Newton step of
+  # the same loss on the linear head over 128 draws, one candidate per trust weight, kept only
+  # where it validates higher (linear_fit_*; train/pathwise.py::PathwiseConfig).
+  pathwise: {iterations: 100, learning_rate: 3.0e-5, refine_iterations: 50, refine_learning_rate: 1.0e-5,
+             linear_fit_draws: 128, linear_fit_trust: [1.0, 0.3, 0.1]}
