@@ -204,7 +204,7 @@ def test_resuming_a_shipped_agent_needs_no_flag_and_normalises_once(tmp_path):
     text = card_config_path(_card("ppo")).read_text()  # the file it was trained from
     text = re.sub(r"(?m)^  learning_rate: .*$", "  learning_rate: !!float 1e-12", text)
     text = re.sub(r"(?m)^  action_boost: .*$", "", text)  # its boost travels in the zip; a new search is another test's
-    text = re.sub(r"(?m)^  pathwise: .*$", "", text)  # tests/test_pathwise.py runs that stage
+    text = re.sub(r"(?m)^  pathwise: \{[^}]*\}", "", text)  # tests/test_pathwise.py runs that stage (a flow mapping, maybe on two lines)
     config.write_text(re.sub(r"(?m)^  n_epochs: .*$", "  n_epochs: 1", text))
     done = int(_card("ppo")["training"]["timesteps"])
     rc = main(["--algo", "ppo", "--resume", str(shipped_agents()["ppo"]), "--out", str(out), "--config", str(config),
