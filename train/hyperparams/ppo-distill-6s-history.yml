@@ -1,4 +1,4 @@
-# The shipped agent's config since 0.11 (seed 1 in 0.11, seed 0 in 0.12-0.14, seed 2 in 0.15-0.16): ppo-distill-6s.yml
+# The shipped agent's config since 0.11 (seed 1 in 0.11, seed 0 in 0.12-0.14, seed 2 in 0.15-0.17): ppo-distill-6s.yml
 # with the realistic MRU's heave and rate estimated from the last 10 s of compensated samples
 # (mru_history_s, README "Baselines"); the teacher mpc-predict-6s, stepped from that observation,
 # is then mpc-predict-6s-history. Under the ideal sensor the env is ppo-distill-6s.yml's, bit for bit.
@@ -6,9 +6,10 @@
 # swash's end stops bind, and at 20 the env's clip cut its reversals for teacher and student alike.
 # The exploration (log std) and the distillation's weight floor keep their values in command units.
 # 0.11-0.14's config at 20 is ppo-distill-6s-history-20.yml (README "Shipped agent: ppo").
-# Since 0.16 the outcome's gradient takes a second run at a third of the step (pathwise.refine_*).
-# Seeds 0 / 1 / 2: validation means 90.614 / 90.607 / 90.611 after the outcome's gradient; composites over
-# evaluation seeds 0-9 95.064 / 95.060 / 95.070 (mpc-predict-6s-history 95.0706; README "Changed in 0.16").
+# Since 0.16 the outcome's gradient takes a second run at a third of the step (pathwise.refine_*),
+# since 0.17 a Gauss-Newton step on the linear head after it (pathwise.linear_fit_*).
+# Seeds 0 / 1 / 2: validation means 90.615 / 90.610 / 90.613 after the outcome's gradient; composites over
+# evaluation seeds 0-9 95.067 / 95.064 / 95.073 (mpc-predict-6s-history 95.0706; README "Changed in 0.17").
 # ahc-train --algo ppo --config train/hyperparams/ppo-distill-6s-history.yml --seeds 2 --out runs/ppo --plot
 AHC-v0:
   n_envs: 16
