@@ -216,13 +216,16 @@ def test_the_heads_sensitivity_is_the_envs_own_change_and_its_fit_lowers_the_los
     assert abs(after - predicted_loss) <= 0.05 * (loss(r0) - predicted_loss)
     firmer = fit_linear_head(sens[first:], r0.error_m[first:], r0.heave_m[first:], x, trust=1.0)
     assert np.sqrt(firmer @ (x.T @ x) @ firmer) < np.sqrt(fit @ (x.T @ x) @ fit)  # more trust, a smaller step
+    # The model is first-order: too little trust and the step destabilises the loop it was fitted
+    # on (measured 0.132 -> 1.47), which is why the stage validates each candidate.
+    loose = fit_linear_head(sens[first:], r0.error_m[first:], r0.heave_m[first:], x, trust=1e-3)
+    assert loss(moved(loose)) > loss(r0)
 
 
 def test_the_linear_fit_keeps_its_best_candidate_only_where_it_validates_higher():
     """The stage's last step (``linear_fit_draws``): each trust weight is one candidate from the best
     actor, validated; the best is kept where it beats that actor, otherwise the actor is kept
-    as it was. Same seed, same result. (On these three draws trust 1e-3 destabilises the loop:
-    the step is first-order, and the validation is what rejects it.)"""
+    as it was. Same seed, same result."""
     spec = check_pathwise({"iterations": 0, "n_envs": 3, "scored_from_s": 5.0, "linear_fit_draws": 3,
                            "linear_fit_trust": [1.0, 1e-3]}, "test")
     runs = []

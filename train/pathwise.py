@@ -43,7 +43,8 @@ validation, selection and evaluation seeds. The stage needs a PPO agent whose po
 its own observations (``obs_scaling: physical``) and one frame of observation (``obs_history``
 1). In a config's ``ahc-train`` section (``train/hyperparams/ppo-distill-6s-history.yml``)::
 
-    pathwise: {iterations: 100, learning_rate: 3.0e-5, refine_iterations: 50, refine_learning_rate: 1.0e-5}
+    pathwise: {iterations: 100, learning_rate: 3.0e-5, refine_iterations: 50, refine_learning_rate: 1.0e-5,
+               linear_fit_draws: 128, linear_fit_trust: [1.0, 0.3, 0.1]}
 
 ``ahc-train`` then runs it on the best checkpoint, after the action boost. On an agent already
 trained::
@@ -53,7 +54,8 @@ trained::
 The second run (``refine_*``) starts from the best validated actor of the first, so a stage of
 no iterations of its own with the same second run, on an agent whose stage had none (0.13-0.15's),
 gives it what the whole stage would have: ``--iterations 0 --refine-iterations 50
---refine-learning-rate 1e-5 --seed K``.
+--refine-learning-rate 1e-5 --seed K``; likewise the linear fit alone, on an agent of 0.16:
+``--iterations 0 --refine-iterations 0 --linear-fit-draws 128 --seed K``.
 """
 
 from __future__ import annotations
@@ -115,7 +117,7 @@ class PathwiseConfig:
     refine_iterations: int = 0
     refine_learning_rate: float = 1e-5
     linear_fit_draws: int = 0
-    linear_fit_trust: tuple[float, ...] = (1e-2,)
+    linear_fit_trust: tuple[float, ...] = (1.0, 0.3, 0.1)
 
 
 def check_pathwise(value: Any, who: str) -> dict[str, Any]:
@@ -376,9 +378,10 @@ def pathwise(model: Any, env_kwargs: dict[str, Any], spec: dict[str, Any], seed:
     the rollouts' mean compensation since the last validation, %]``; the second run's iterations
     numbered on from the first's, its start not validated again), the chosen iteration, its
     validation (the kept actor's), the linear fit's record (``linear_fit``: ``table`` ``[trust,
-    mean %]``, the trust kept or None; None without the fit) and the wall time, s. Same seed, same result: the rollouts' draws are seeded from
-    ``seed`` (:data:`PATHWISE_ENTROPY`; the second run's with ``spawn_key (seed, 1)``, the linear
-    fit's with ``(seed, 2)``), and nothing else is random.
+    mean %]``, the trust kept or None; None without the fit) and the wall time, s. Same seed,
+    same result: the rollouts' draws are seeded from ``seed`` (:data:`PATHWISE_ENTROPY`; the
+    second run's with ``spawn_key (seed, 1)``, the linear fit's with ``(seed, 2)``), and nothing
+    else is random.
     """
     from ahc_env.envs.config import AHCConfig
     from ahc_env.envs.core import N_MEASUREMENTS, observation_names
