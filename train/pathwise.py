@@ -284,7 +284,7 @@ def linearised_loop(policy: Any, rollout: Rollout, newest: int) -> tuple[th.Tens
 
 
 def head_sensitivity(policy: Any, rollout: Rollout, phi: np.ndarray, gamma: np.ndarray, command_scale: float,
-                     newest: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                     newest: int) -> tuple[np.ndarray, np.ndarray]:
     """How the true payload error along ``rollout`` moves with the weights ``w`` that the actor's
     linear head puts on the normalised observation (the skip of
     :class:`~train.policies.SkipMlpExtractor`): ``G`` (steps, n, size) with ``de_k = G_k dw``,
@@ -302,14 +302,15 @@ def head_sensitivity(policy: Any, rollout: Rollout, phi: np.ndarray, gamma: np.n
     from train.policies import normalizing_extractors
 
     steps, n, size = rollout.obs.shape
-    _, k_state, unclipped, held, keep = linearised_loop(policy, rollout, newest)
-    obs = th.as_tensor(rollout.obs.reshape(steps * n, size))
-    extractor = normalizing_extractors(policy)[0]
+    action, k_state, unclipped, held, keep = linearised_loop(policy, rollout, newest)
     with th.no_grad():
-        x = extractor.normalize(obs).double().numpy()
-        head = policy.action_net(policy.pi_features_extractor(obs.float()))[:, 0].double().numpy()
+        x = normalizing_extractors(policy)[0].normalize(th.as_tensor(rollout.obs.reshape(steps * n, size)))
+    x = x.double().numpy()
     above, boost = getattr(policy, "boost_above", np.inf), getattr(policy, "boost", 0.0)
-    past_knee = (np.abs(head) > above).reshape(steps, n) if boost else np.zeros((steps, n), dtype=bool)
+    # the boost is the identity up to its knee and moves an action away from zero beyond it, so the
+    # boosted action is past the knee exactly where the head's is
+    past_knee = (np.abs(action.detach().numpy().astype(np.float64)) > above).reshape(steps, n) if boost \
+        else np.zeros((steps, n), dtype=bool)
     drive = ((1.0 + boost * past_knee)[..., None] * x.reshape(steps, n, size))
     sens = np.zeros((n, 4, size))
     out = np.empty((steps, n, size))
@@ -395,6 +396,7 @@ def pathwise(model: Any, env_kwargs: dict[str, Any], spec: dict[str, Any], seed:
     phi, gamma = control_period_transitions(config)
     swash_index = observation_names(config).index("swash_angle")
     first = int(round(c.scored_from_s / config.control_dt))
+    newest = (config.obs_history - 1) * N_MEASUREMENTS
     if first >= config.n_steps:
         raise ValueError(f"pathwise: scored_from_s {c.scored_from_s} leaves nothing of the training episode "
                          f"({config.episode_s} s) to score")
@@ -432,8 +434,7 @@ def pathwise(model: Any, env_kwargs: dict[str, Any], spec: dict[str, Any], seed:
             if k > 0:
                 env.reset()
             rollout = roll_out(policy, env, swash_index, config.winch.swash_limit)
-            loss, pct = outcome_loss(policy, rollout, first, phi, gamma, config.command_scale,
-                                     (config.obs_history - 1) * N_MEASUREMENTS)
+            loss, pct = outcome_loss(policy, rollout, first, phi, gamma, config.command_scale, newest)
             rollout_pct.append(float(pct.mean()))
             opt.zero_grad()
             loss.backward()
@@ -452,8 +453,7 @@ def pathwise(model: Any, env_kwargs: dict[str, Any], spec: dict[str, Any], seed:
             fit_env.reset(seed=batch)
             rollout = roll_out(policy, fit_env, swash_index, config.winch.swash_limit)
             fit_env.close()
-            g, x = head_sensitivity(policy, rollout, phi, gamma, config.command_scale,
-                                    (config.obs_history - 1) * N_MEASUREMENTS)
+            g, x = head_sensitivity(policy, rollout, phi, gamma, config.command_scale, newest)
             sens.append(g[first:])
             error.append(rollout.error_m[first:])
             heave.append(rollout.heave_m[first:])
