@@ -6,7 +6,7 @@ version through ``gym.make_vec("AHC-v0", num_envs=N, vectorization_mode="vector_
 
 from gymnasium.envs.registration import register, registry
 
-__version__ = "0.17.0"
+__version__ = "0.18.0"
 
 if "AHC-v0" not in registry:
     register(

@@ -205,6 +205,7 @@ def test_resuming_a_shipped_agent_needs_no_flag_and_normalises_once(tmp_path):
     text = re.sub(r"(?m)^  learning_rate: .*$", "  learning_rate: !!float 1e-12", text)
     text = re.sub(r"(?m)^  action_boost: .*$", "", text)  # its boost travels in the zip; a new search is another test's
     text = re.sub(r"(?m)^  pathwise: \{[^}]*\}", "", text)  # tests/test_pathwise.py runs that stage (a flow mapping, maybe on two lines)
+    text = re.sub(r"(?m)^  command_reach: .*$", "", text)  # tests/test_command_reach.py runs that stage
     config.write_text(re.sub(r"(?m)^  n_epochs: .*$", "  n_epochs: 1", text))
     done = int(_card("ppo")["training"]["timesteps"])
     rc = main(["--algo", "ppo", "--resume", str(shipped_agents()["ppo"]), "--out", str(out), "--config", str(config),
@@ -215,11 +216,15 @@ def test_resuming_a_shipped_agent_needs_no_flag_and_normalises_once(tmp_path):
     # Validated with the live model: normalising twice (or not at all) would wreck this.
     assert min(card["training"]["validation"][s] for s in ("slight", "moderate", "rough")) > 90.0
     assert card_obs_stats(card) == card_obs_stats(_card("ppo"))  # the fixed scales travel on
-    resumed = load_agent(out / "ppo.zip")
+    resumed, shipped = load_agent(out / "ppo.zip"), load_agent("ppo")
     obs = np.random.default_rng(1).normal(size=(64, _n_obs("ppo"))).astype(np.float32)
-    # the shipped weights after one update at a negligible rate: the same actions to float rounding,
-    # where normalising twice would be off by the order of the action itself
-    np.testing.assert_allclose(resumed.predict(obs)[0], load_agent("ppo").predict(obs)[0], atol=1e-5)
+    # the shipped weights after one update at a negligible rate: the same commands to float rounding,
+    # where normalising twice would be off by the order of the command itself. The shipped agent's
+    # reach was widened past its config's scale; resumed, it trains on at the config's, narrowed back.
+    scales = resumed.env_kwargs["command_scale"], shipped.env_kwargs["command_scale"]
+    assert scales[0] < scales[1]
+    np.testing.assert_allclose(scales[0] * resumed.predict(obs)[0], np.clip(scales[1] * shipped.predict(obs)[0],
+                                                                           -scales[0], scales[0]), atol=1e-3)
 
 
 def _strip_normaliser(src: Path, dst: Path) -> Path:

@@ -80,6 +80,10 @@ AHC_TRAIN_KEYS = {
     # mix, and its best validation kept (train/pathwise.py, PathwiseConfig's fields); on the best
     # checkpoint only.
     "pathwise": dict,
+    # {scales: [...]}: last of all, the clip on the swash command is widened to each scale and the
+    # actor narrowed to command the same below the old clip; the best validation is kept
+    # (train/command_reach.py); on the best checkpoint only.
+    "command_reach": dict,
 }
 #: Arguments of the algorithm that ahc-train sets itself.
 RESERVED = ("env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_model")
@@ -247,6 +251,10 @@ def parse_ahc_section(section: Any, source: str) -> dict[str, Any]:
             from train.pathwise import check_pathwise
 
             value = check_pathwise(value, f"{source}: {AHC_TRAIN_SECTION}.{key}")
+        elif key == "command_reach":
+            from train.command_reach import check_command_reach
+
+            value = check_command_reach(value, f"{source}: {AHC_TRAIN_SECTION}.{key}")
         elif value not in AHC_TRAIN_KEYS[key]:
             raise ValueError(f"{source}: {AHC_TRAIN_SECTION}.{key} must be one of {list(AHC_TRAIN_KEYS[key])}, "
                              f"got {value!r}")
@@ -310,6 +318,10 @@ def parse_entry(algo: str, entry: dict[str, Any], source: str, ahc: dict[str, An
     if cfg.ahc["action_boost"] and (algo != "ppo" or cfg.normalize or cfg.ahc["residual"]
                                     or cfg.policy != "MlpPolicy"):
         raise ValueError(f"{source}: {AHC_TRAIN_SECTION}.action_boost boosts a PPO MlpPolicy's own action on raw "
+                         "observations: it needs algo ppo and cannot be combined with residual or normalize")
+    if cfg.ahc["command_reach"] and (algo != "ppo" or cfg.normalize or cfg.ahc["residual"]
+                                     or cfg.policy != "MlpPolicy"):
+        raise ValueError(f"{source}: {AHC_TRAIN_SECTION}.command_reach rescales a PPO MlpPolicy's own action on raw "
                          "observations: it needs algo ppo and cannot be combined with residual or normalize")
     if cfg.ahc["pathwise"] and (algo != "ppo" or cfg.normalize or cfg.ahc["residual"] or cfg.policy != "MlpPolicy"
                                 or cfg.ahc["obs_scaling"] != "physical"):

@@ -410,6 +410,13 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
                 if card.get("normalization") == IN_POLICY:
                     set_policy_normalization(model.policy, None)  # VecNormalize normalises now, not twice
             training["wall_s_before"] = float(card.get("training", {}).get("wall_s", 0.0))
+            scale = card.get("env_kwargs", {}).get("command_scale")
+            if scale is not None and float(scale) != interface_kwargs(cfg.env_kwargs)["command_scale"]:
+                from train.command_reach import rescale_actor
+
+                # An agent whose reach was widened (train/command_reach.py) trains on at its config's
+                # scale, commanding what it did; so does any agent resumed at another scale.
+                rescale_actor(model, float(scale), interface_kwargs(cfg.env_kwargs)["command_scale"])
             training["resumed_from"] = {"path": portable_path(resume),
                                         "timesteps": card.get("training", {}).get("timesteps")}
         if find_vecnormalize(env) is not None and any(not ex.is_identity() for ex in normalizing_extractors(model.policy)):
@@ -450,6 +457,15 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
         if verbose:
             print(f"[pathwise] {name}_best.zip: iteration {found['iteration']} kept, validation mean "
                   f"{found['table'][0][1]:.3f} -> {np.mean(list(found['validation'].values())):.3f} % "
+                  f"({found['wall_s']:.0f} s)", flush=True)
+    if cfg.ahc["command_reach"] and (out / f"{name}_best.zip").exists():
+        from train.command_reach import reach_saved_agent
+
+        found = reach_saved_agent(out / f"{name}_best.zip", cfg.ahc["command_reach"], eval_seeds=eval_seeds,
+                                  eval_scored_s=eval_scored_s, verbose=verbose)
+        if verbose:
+            print(f"[command reach] {name}_best.zip: command scale {found['scale_from']:g} -> {found['scale']:g}, "
+                  f"validation mean {found['table'][0][1]:.3f} -> {np.mean(list(found['validation'].values())):.3f} % "
                   f"({found['wall_s']:.0f} s)", flush=True)
     env.close()
     if verbose:

@@ -1,4 +1,4 @@
-# The shipped agent's config since 0.11 (seed 1 in 0.11, seed 0 in 0.12-0.14, seed 2 in 0.15-0.17): ppo-distill-6s.yml
+# The shipped agent's config since 0.11 (seed 1 in 0.11 and 0.18, seed 0 in 0.12-0.14, seed 2 in 0.15-0.17): ppo-distill-6s.yml
 # with the realistic MRU's heave and rate estimated from the last 10 s of compensated samples
 # (mru_history_s, README "Baselines"); the teacher mpc-predict-6s, stepped from that observation,
 # is then mpc-predict-6s-history. Under the ideal sensor the env is ppo-distill-6s.yml's, bit for bit.
@@ -8,9 +8,11 @@
 # 0.11-0.14's config at 20 is ppo-distill-6s-history-20.yml (README "Shipped agent: ppo").
 # Since 0.16 the outcome's gradient takes a second run at a third of the step (pathwise.refine_*),
 # since 0.17 a Gauss-Newton step on the linear head after it (pathwise.linear_fit_*).
-# Seeds 0 / 1 / 2: validation means 90.615 / 90.610 / 90.613 after the outcome's gradient; composites over
-# evaluation seeds 0-9 95.067 / 95.064 / 95.073 (mpc-predict-6s-history 95.0706; README "Changed in 0.17").
-# ahc-train --algo ppo --config train/hyperparams/ppo-distill-6s-history.yml --seeds 2 --out runs/ppo --plot
+# Since 0.18 the command's reach is widened last (command_reach): the agent is trained at 30 and acts at
+# the scale validation keeps (100 / 70 / 70 for seeds 0 / 1 / 2), commanding the same wherever 30 did not clip.
+# Seeds 0 / 1 / 2: validation means 90.6716 / 90.6623 / 90.6618 after the reach; composites over evaluation seeds 0-9
+# 95.084 / 95.076 / 95.084 (mpc-predict-6s-history 95.0706; README "Changed in 0.18").
+# ahc-train --algo ppo --config train/hyperparams/ppo-distill-6s-history.yml --seeds 1 --out runs/ppo --plot
 AHC-v0:
   n_envs: 16
   n_timesteps: !!float 1.5e5
@@ -74,3 +76,7 @@ ahc-train:
   # where it validates higher (linear_fit_*; train/pathwise.py::PathwiseConfig).
   pathwise: {iterations: 100, learning_rate: 3.0e-5, refine_iterations: 50, refine_learning_rate: 1.0e-5,
              linear_fit_draws: 128, linear_fit_trust: [1.0, 0.3, 0.1]}
+  # Last of all, on the same checkpoint: the clip on the swash command widened from 30 to each scale,
+  # the actor narrowed to command the same below 30 (train/command_reach.py); the best validation is
+  # kept, and only above the agent at 30. At a setpoint step the agent asked for more than 30.
+  command_reach: {scales: [45, 70, 100]}
