@@ -111,7 +111,8 @@ def test_randomised_sensing_refuses_bad_choices(bad, match):
 def test_ahc_train_section_is_checked():
     assert parse_ahc_section(None, "f") == {"obs_scaling": None, "warm_start": None, "odd_policy": None,
                                             "critic_warmup": None, "eval_freq": None, "residual": None,
-                                            "distill": None, "action_boost": None, "pathwise": None}
+                                            "distill": None, "action_boost": None, "pathwise": None,
+                                            "command_reach": None}
     assert parse_ahc_section({"critic_warmup": 10}, "f")["critic_warmup"] == 10
     assert parse_ahc_section({"critic_warmup": 0, "eval_freq": 25000}, "f")["eval_freq"] == 25000
     for bad, match in (({"warm_start": "lqg"}, "warm_start must be one of"), ({"x": 1}, "unknown key 'x'"),
@@ -311,7 +312,8 @@ def test_shipped_agents_respond_boundedly_to_each_input(name):
     assert set(worst) == set(OBS_NAMES)
     assert max(v for key, v in worst.items() if key not in PAYLOAD_ERROR_TERMS) <= 1.0, worst
     assert not wrong_way, wrong_way
-    assert min(abs(v) for v in ff_pd_answer.values()) > 0.1, ff_pd_answer
+    # ff-pd commands at least 3 per metre of either error (3.56): a ratio to it means something
+    assert min(abs(v) for v in ff_pd_answer.values()) * config.command_scale > 3.0, ff_pd_answer
     assert min(weakest.values()) >= 0.5, (weakest, ff_pd_answer)
     scales = observation_scales(config)[newest:newest + N_MEASUREMENTS]
     assert all(PLAUSIBLE[key] / scales[j] <= 10.0 for j, key in enumerate(OBS_NAMES))
@@ -328,8 +330,12 @@ def test_the_teacher_answers_the_payload_error_from_its_terms():
     from baselines.observation_stepper import CausalStepper
 
     agent = load_agent("ppo")
-    config = AHCConfig.from_kwargs(**agent.env_kwargs)
-    env = AHCEnv(**{**agent.env_kwargs, "episode_s": 60.0})
+    # The teacher at the command scale the agent was distilled at (before its reach was widened)
+    trained = {**agent.env_kwargs,
+               "command_scale": agent.card["training"].get("command_reach", {}).get("scale_from",
+                                                                                  agent.env_kwargs["command_scale"])}
+    config = AHCConfig.from_kwargs(**trained)
+    env = AHCEnv(**{**trained, "episode_s": 60.0})
     obs, _ = env.reset(seed=11)
     teacher = CausalStepper(baselines.make(agent.card["training"]["distill"]["teacher"]), config, 1)
     for _ in range(800):

@@ -3,8 +3,8 @@
 A PPO agent commands ``u_p = command_scale * a`` with ``a`` clipped to [-1, 1]. Trained at a
 scale ``S``, its clip binds where its law asks for more, and the classical controllers have no
 such clip: at a 1 m setpoint step ``lqg`` commands about 70, and the swash reaches its end stop
-within 16 ms instead of the 37 ms a command of 30 takes, so that the payload is 2 cm nearer its
-new setpoint through the whole step (README "Added in 0.18", under "Shipped agent: ppo").
+within 16 ms instead of the 38 ms a command of 30 takes, so that the payload is 2 cm nearer its
+new setpoint through the whole step (README "The command's reach (0.18)").
 
 :func:`rescale_actor` sets the scale to ``S' > S`` and multiplies the actor's linear head, the
 action boost's knee (:func:`train.policies.boosted` is homogeneous: ``boosted(c a, c above, b)
@@ -74,8 +74,8 @@ def rescale_actor(model: Any, scale_from: float, scale_to: float) -> None:
     The head's weights and bias, the boost's knee and the Gaussian's standard deviation are
     multiplied by ``c = scale_from / scale_to``, so that ``scale_to * a`` is the old command
     wherever neither clip binds: a wider reach (``c < 1``) commands more only where the old clip
-    bound, a narrower one clips sooner. ``ahc-train --resume`` narrows a widened agent back to
-    its config's scale this way.
+    bound, a narrower one clips sooner. ``ahc-train --resume`` narrows a widened agent (its card
+    records ``training.command_reach``) back to its config's scale this way.
     """
     import torch as th
 

@@ -410,13 +410,14 @@ def train(algo: str, config: str | os.PathLike[str] | None = None, timesteps: in
                 if card.get("normalization") == IN_POLICY:
                     set_policy_normalization(model.policy, None)  # VecNormalize normalises now, not twice
             training["wall_s_before"] = float(card.get("training", {}).get("wall_s", 0.0))
-            scale = card.get("env_kwargs", {}).get("command_scale")
-            if scale is not None and float(scale) != interface_kwargs(cfg.env_kwargs)["command_scale"]:
+            reach = card.get("training", {}).get("command_reach")
+            if isinstance(reach, dict) and "scale" in reach:
                 from train.command_reach import rescale_actor
 
-                # An agent whose reach was widened (train/command_reach.py) trains on at its config's
-                # scale, commanding what it did; so does any agent resumed at another scale.
-                rescale_actor(model, float(scale), interface_kwargs(cfg.env_kwargs)["command_scale"])
+                # A PPO agent whose reach was widened (train/command_reach.py) trains on at its
+                # config's scale, commanding what it did below it.
+                rescale_actor(model, float(card["env_kwargs"]["command_scale"]),
+                              interface_kwargs(cfg.env_kwargs)["command_scale"])
             training["resumed_from"] = {"path": portable_path(resume),
                                         "timesteps": card.get("training", {}).get("timesteps")}
         if find_vecnormalize(env) is not None and any(not ex.is_identity() for ex in normalizing_extractors(model.policy)):
