@@ -104,14 +104,14 @@ def _validate_on_few_seas(patch):
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    """A tiny agent ``ahc-train`` wrote with the stage in its config (scales 40 and 400)."""
+    """A tiny agent ``ahc-train`` wrote with the stage in its config (one candidate, 40)."""
     from train.cli import main
 
     tmp = tmp_path_factory.mktemp("reach")
     cfg = read_yaml(HYPERPARAMS_DIR / "ppo-distill.yml")
     cfg["AHC-v0"].update(n_envs=2, n_steps=64, batch_size=64, n_epochs=1)
     cfg["AHC-v0"]["env_kwargs"].update(CALM)
-    cfg["ahc-train"].update(distill=None, critic_warmup=0, action_boost=None, command_reach={"scales": [400, 40]})
+    cfg["ahc-train"].update(distill=None, critic_warmup=0, action_boost=None, command_reach={"scales": [40]})
     conf = tmp / "reach.yml"
     conf.write_text(yaml.safe_dump(cfg))
     assert main(["--algo", "ppo", "--timesteps", "64", "--eval-seeds", "1", "--eval-scored-s", "1", "--quiet",
@@ -122,7 +122,7 @@ def trained(tmp_path_factory):
 def test_ahc_train_runs_the_stage_on_its_best_checkpoint_and_the_card_and_interface_record_it(trained):
     card = json.loads((trained / "p_best.json").read_text())
     found = card["training"]["command_reach"]
-    assert [row[0] for row in found["table"]] == [20.0, 40.0, 400.0]  # the agent as it is, then ascending
+    assert [row[0] for row in found["table"]] == [20.0, 40.0]  # the agent as it is first
     best = max(found["table"], key=lambda row: row[1])
     assert found["scale_from"] == 20.0 and found["scale"] == best[0]
     assert set(found["validation"]) == set(VALIDATION_SEAS)
@@ -130,7 +130,7 @@ def test_ahc_train_runs_the_stage_on_its_best_checkpoint_and_the_card_and_interf
     assert card["env_kwargs"]["command_scale"] == found["scale"] == card["training"]["env_kwargs"]["command_scale"]
     assert load_agent(trained / "p_best.zip").env_kwargs["command_scale"] == found["scale"]
     last = json.loads((trained / "p.json").read_text())
-    assert last["training"]["command_reach"] == {"scales": [400.0, 40.0]}  # the last model as trained: the settings
+    assert last["training"]["command_reach"] == {"scales": [40.0]}  # the last model as trained: the settings
     assert last["env_kwargs"]["command_scale"] == 20.0
 
 
@@ -141,12 +141,13 @@ def test_the_reach_is_kept_only_where_it_validates_higher_and_the_same_run_gives
     shutil.copy(trained / "p.json", tmp_path / "src.json")
     before = src.read_bytes()
     validate = _validate_on_few_seas(monkeypatch)
-    runs = [reach_saved_agent(src, {"scales": [40]}, tmp_path / f"r{k}.zip", eval_seeds=1, eval_scored_s=1)
-            for k in range(2)]
+    runs = [reach_saved_agent(src, {"scales": [400, 40, 40, 10]}, tmp_path / f"r{k}.zip", eval_seeds=1,
+                              eval_scored_s=1) for k in range(2)]
     assert [{k: v for k, v in r.items() if k != "wall_s"} for r in runs][0] == \
         {k: v for k, v in runs[1].items() if k != "wall_s"}
     assert src.read_bytes() == before  # the source is kept
-    assert [row[0] for row in runs[0]["table"]] == [20.0, 40.0]
+    assert [row[0] for row in runs[0]["table"]] == [20.0, 40.0, 400.0]  # as it is, then each wider one ascending
+    assert runs[0]["scale"] == max(runs[0]["table"], key=lambda row: row[1])[0]
     agent, wide = load_agent(src), load_agent(tmp_path / "r0.zip")
     obs = _obs(agent.model, 200, 0.5)
     scale = runs[0]["scale"]

@@ -160,7 +160,12 @@ def test_shipped_cards_are_complete():
         # shipping, or an agent trained from a copy outside the repository, fails here).
         config = card["training"]["config"].removesuffix(f" [{card['env_id']}]")
         assert (REPO_ROOT / config).is_file() and f"--config {config}" in card["training"]["command"], name
-        assert load_hyperparams(card["algo"], REPO_ROOT / config).env_kwargs == card["training"]["env_kwargs"], name
+        trained_in = dict(card["training"]["env_kwargs"])
+        reach = card["training"].get("command_reach")
+        if reach:  # the last stage widened the command's reach from the config's scale (train/command_reach.py)
+            assert trained_in["command_scale"] == reach["scale"] == card["env_kwargs"]["command_scale"], name
+            trained_in["command_scale"] = reach["scale_from"]
+        assert load_hyperparams(card["algo"], REPO_ROOT / config).env_kwargs == trained_in, name
         # RL steps, or the distillation's env steps for a best checkpoint taken before RL moved it
         trained = card["training"]["timesteps"] + card["training"].get("distill", {}).get("env_steps_total", 0)
         assert trained > 0 and card["training"]["wall_s"] > 0, name
