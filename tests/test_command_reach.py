@@ -188,3 +188,16 @@ def test_the_reach_refuses_what_it_cannot_rescale():
     raw = read_yaml(HYPERPARAMS_DIR / "ppo-residual.yml")
     with pytest.raises(ValueError, match="cannot be combined with residual"):
         parse_entry("ppo", raw["AHC-v0"], "x.yml", {**raw["ahc-train"], "command_reach": {}})
+
+
+def test_the_command_on_a_saved_agent_is_the_stage_and_names_bad_arguments(trained, tmp_path, monkeypatch, capsys):
+    from train.command_reach import main
+
+    _validate_on_few_seas(monkeypatch)
+    assert main([str(trained / "p.zip"), "--out", str(tmp_path / "cli.zip"), "--scales", "40", "--eval-seeds", "1",
+                 "--eval-scored-s", "1"]) == 0
+    cli = json.loads((tmp_path / "cli.json").read_text())["training"]["command_reach"]
+    stage = reach_saved_agent(trained / "p.zip", {"scales": [40]}, tmp_path / "stage.zip", eval_seeds=1, eval_scored_s=1)
+    assert {k: v for k, v in cli.items() if k != "wall_s"} == {k: v for k, v in stage.items() if k != "wall_s"}
+    assert main([str(trained / "p.zip"), "--out", str(tmp_path / "x.zip"), "--eval-seeds", "0"]) == 2
+    assert "--eval-seeds must be >= 1 and --eval-scored-s > 0, got 0 and 100.0" in capsys.readouterr().err

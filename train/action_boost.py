@@ -149,23 +149,21 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
     import sys
 
+    from train.checkpoint import add_stage_arguments, add_validation_arguments, check_validation_arguments
+
     parser = argparse.ArgumentParser(prog="python -m train.action_boost", description=__doc__.split("\n\n")[0])
-    parser.add_argument("agent", help="a PPO agent's zip written by ahc-train (its card beside it)")
-    parser.add_argument("--out", required=True, help="where to write the boosted agent (a .zip path; its card beside it)")
+    add_stage_arguments(parser, "where to write the boosted agent (a .zip path; its card beside it)")
     defaults = BoostSearch()
     parser.add_argument("--above", default=",".join(map(str, defaults.above)), help="candidate thresholds, comma-separated")
     parser.add_argument("--boost", default=",".join(map(str, defaults.boost)), help="candidate extra slopes, comma-separated")
     parser.add_argument("--episodes", type=int, default=defaults.episodes)
     parser.add_argument("--scored-s", type=float, default=defaults.scored_s, help="seconds scored per draw")
-    parser.add_argument("--eval-seeds", type=int, default=2, help="validation episodes per condition (as ahc-train's)")
-    parser.add_argument("--eval-scored-s", type=float, default=100.0, help="validation seconds scored (as ahc-train's)")
+    add_validation_arguments(parser)
     args = parser.parse_args(argv)
     try:
         settings = {"above": _numbers(args.above, "--above"), "boost": _numbers(args.boost, "--boost"),
                     "episodes": args.episodes, "scored_s": args.scored_s}
-        if args.eval_seeds < 1 or not args.eval_scored_s > 0:
-            raise ValueError(f"--eval-seeds must be >= 1 and --eval-scored-s > 0, got {args.eval_seeds} and "
-                             f"{args.eval_scored_s}")
+        check_validation_arguments(args)
         found = boost_saved_agent(args.agent, check_action_boost(settings, "action_boost"), args.out,
                                   args.eval_seeds, args.eval_scored_s)
     except ValueError as exc:

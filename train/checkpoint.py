@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import torch
 from stable_baselines3.common.utils import FloatSchedule
@@ -42,6 +43,27 @@ def apply_resume_hyperparams(model, cfg: TrainConfig) -> None:
             model.target_entropy = float(value)
         else:
             setattr(model, key, value)
+
+
+def add_stage_arguments(parser: Any, out_help: str = "where to write the result (a .zip path; its card beside it)"
+                        ) -> None:
+    """The arguments of a stage's command on a saved agent (:func:`saved_ppo_agent`): the agent and
+    ``--out``; :func:`add_validation_arguments` adds the validation's."""
+    parser.add_argument("agent", help="a PPO agent's zip written by ahc-train (its card beside it)")
+    parser.add_argument("--out", required=True, help=out_help)
+
+
+def add_validation_arguments(parser: Any) -> None:
+    """``--eval-seeds`` and ``--eval-scored-s``, as ``ahc-train``'s validation takes them."""
+    parser.add_argument("--eval-seeds", type=int, default=2, help="validation episodes per condition (as ahc-train's)")
+    parser.add_argument("--eval-scored-s", type=float, default=100.0, help="validation seconds scored (as ahc-train's)")
+
+
+def check_validation_arguments(args: Any) -> None:
+    """ValueError naming both unless ``--eval-seeds >= 1`` and ``--eval-scored-s > 0``."""
+    if args.eval_seeds < 1 or not args.eval_scored_s > 0:
+        raise ValueError(f"--eval-seeds must be >= 1 and --eval-scored-s > 0, got {args.eval_seeds} and "
+                         f"{args.eval_scored_s}")
 
 
 def saved_ppo_agent(src: str | os.PathLike[str], dest: str | os.PathLike[str] | None, stage: str):

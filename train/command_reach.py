@@ -152,18 +152,19 @@ def main(argv: list[str] | None = None) -> int:
 
     import numpy as np
 
+    from train.checkpoint import add_stage_arguments, add_validation_arguments, check_validation_arguments
+
     parser = argparse.ArgumentParser(prog="python -m train.command_reach", description=__doc__.split("\n\n")[0])
-    parser.add_argument("agent", help="a PPO agent's zip written by ahc-train (its card beside it)")
-    parser.add_argument("--out", required=True, help="where to write the result (a .zip path; its card beside it)")
+    add_stage_arguments(parser)
     parser.add_argument("--scales", type=float, nargs="+", default=list(ReachSearch().scales),
                         help="candidate command scales (the agent's own is always one)")
-    parser.add_argument("--eval-seeds", type=int, default=2, help="validation episodes per condition (as ahc-train's)")
-    parser.add_argument("--eval-scored-s", type=float, default=100.0, help="validation seconds scored (as ahc-train's)")
+    add_validation_arguments(parser)
     args = parser.parse_args(argv)
+    import torch as th
+
+    th.set_num_threads(1)  # as ahc-train validates: the same choice on any machine's thread count
     try:
-        if args.eval_seeds < 1 or not args.eval_scored_s > 0:
-            raise ValueError(f"--eval-seeds must be >= 1 and --eval-scored-s > 0, got {args.eval_seeds} and "
-                             f"{args.eval_scored_s}")
+        check_validation_arguments(args)
         found = reach_saved_agent(args.agent, {"scales": args.scales}, args.out, args.eval_seeds, args.eval_scored_s,
                                   verbose=1)
     except ValueError as exc:

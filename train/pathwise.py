@@ -516,9 +516,10 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
     import sys
 
+    from train.checkpoint import add_stage_arguments, add_validation_arguments, check_validation_arguments
+
     parser = argparse.ArgumentParser(prog="python -m train.pathwise", description=__doc__.split("\n\n")[0])
-    parser.add_argument("agent", help="a PPO agent's zip written by ahc-train (its card beside it)")
-    parser.add_argument("--out", required=True, help="where to write the result (a .zip path; its card beside it)")
+    add_stage_arguments(parser)
     defaults = PathwiseConfig()
     for field, value in asdict(defaults).items():
         if isinstance(value, tuple):
@@ -526,14 +527,11 @@ def main(argv: list[str] | None = None) -> int:
         else:
             parser.add_argument(f"--{field.replace('_', '-')}", type=type(value), default=value)
     parser.add_argument("--seed", type=int, default=0, help="seeds the rollouts' draws")
-    parser.add_argument("--eval-seeds", type=int, default=2, help="validation episodes per condition (as ahc-train's)")
-    parser.add_argument("--eval-scored-s", type=float, default=100.0, help="validation seconds scored (as ahc-train's)")
+    add_validation_arguments(parser)
     args = parser.parse_args(argv)
     th.set_num_threads(1)  # as ahc-train trains: the same result on any machine's thread count
     try:
-        if args.eval_seeds < 1 or not args.eval_scored_s > 0:
-            raise ValueError(f"--eval-seeds must be >= 1 and --eval-scored-s > 0, got {args.eval_seeds} and "
-                             f"{args.eval_scored_s}")
+        check_validation_arguments(args)
         settings = {field: getattr(args, field) for field in asdict(defaults)}
         found = pathwise_saved_agent(args.agent, settings, args.out, args.seed, args.eval_seeds, args.eval_scored_s,
                                      verbose=1)
